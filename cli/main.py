@@ -1,0 +1,140 @@
+"""The ``emoreact`` command: global options, error handling, and the stage subcommands.
+
+Stage commands live in their own modules (``cli/prepare.py``, ...) and are imported only when run,
+so ``emoreact --help`` stays fast and a broken optional stage cannot break the others.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import traceback
+
+import click
+
+from ..pipeline import __version__
+from ..pipeline.errors import EmoreactError
+from ._context import RunContext
+
+# name -> "module:function" under emoreact.cli. Add one line per stage command.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "prepare": ("prepare:prepare", "Make dataset.h5: synthetic faces (default) or import real ones."),
+    "fit-aam": ("fit_aam:fit_aam", "Build an Active Appearance Model and fit it to every face."),
+    "train": ("train:train", "Train the emotion-level network (DE, backprop or hybrid)."),
+    "xinren": ("xinren:xinren", "XIN-REN face robot: collect, fit-fk, imitate."),
+    "trajectory": ("trajectory:trajectory", "HOAP-3 gesture trajectories verified by inverse dynamics."),
+    "react": ("react:react", "React to a video: read the face's emotion and plan both robots."),
+}
+
+
+class StageFailed(click.ClickException):
+    """A user-fixable failure (an :class:`EmoreactError`) or a bug, shown as one line."""
+
+    exit_code = 1
+
+    def show(self, file=None) -> None:  # noqa: ANN001 - click's signature
+        click.echo(f"emoreact: error: {self.format_message()}", err=True)
+
+
+class LazyGroup(click.Group):
+    """A group whose subcommands are imported on first use, and which turns every failure into
+    one line on stderr (exit 1) — also under click's test runner — unless ``--debug``."""
+
+    def main(self, args=None, prog_name=None, complete_var=None,  # noqa: ANN001, ANN201
+             standalone_mode=True, **extra):
+        try:
+            rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
+                              standalone_mode=False, **extra)
+        except click.UsageError as exc:
+            hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+            click.echo(f"emoreact: error: {exc.format_message()}{hint}", err=True)
+            code = 2
+        except click.ClickException as exc:
+            exc.show()
+            code = exc.exit_code
+        except click.Abort:
+            click.echo("emoreact: interrupted", err=True)
+            code = 130
+        else:
+            code = rv if isinstance(rv, int) else 0
+        if not standalone_mode:
+            return code
+        sys.exit(code)
+
+    def invoke(self, ctx: click.Context):  # noqa: ANN201
+        try:
+            return super().invoke(ctx)
+        except (click.exceptions.Exit, click.ClickException, click.Abort):
+            raise
+        except EmoreactError as exc:
+            if _debug(ctx):
+                traceback.print_exc()
+            raise StageFailed(str(exc)) from exc
+        except KeyboardInterrupt:
+            raise click.Abort() from None
+        except Exception as exc:  # a bug: still one line unless --debug
+            if _debug(ctx):
+                traceback.print_exc()
+            raise StageFailed(f"internal error: {type(exc).__name__}: {exc} "
+                              "(run with --debug for the traceback)") from exc
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return [name for name in COMMANDS if self._load(name, quiet=True) is not None]
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        return self._load(name, quiet=False)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(n, h) for n, (_, h) in COMMANDS.items() if self._load(n, quiet=True) is not None]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+    @staticmethod
+    def _load(name: str, quiet: bool) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        target, _ = COMMANDS[name]
+        module_name, attr = target.split(":")
+        try:
+            module = importlib.import_module(f"{__package__}.{module_name}")
+        except ModuleNotFoundError as exc:
+            if quiet and exc.name == f"{__package__}.{module_name}":
+                return None  # stage not built yet
+            raise
+        return getattr(module, attr)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "--version", prog_name="emoreact")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bars or chatter.")
+@click.option("--debug", is_flag=True, help="Show the full traceback on errors.")
+@click.option("--seed", type=int, default=None, help="Random seed (default: [run] seed, 0).")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False), default=None,
+              help="A TOML file overriding configs/default.toml.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Folder artefacts are read from and written to (default: outputs).")
+@click.pass_context
+def cli(ctx: click.Context, quiet: bool, debug: bool, seed: int | None,
+        config_file: str | None, out_dir: str | None) -> None:
+    """emoreact: emotion-driven robot reactions, as an offline batch pipeline.
+
+    \b
+    emoreact prepare && emoreact fit-aam && emoreact train && emoreact react video.mp4
+    """
+    ctx.obj = RunContext.create(quiet=quiet, debug=debug, seed=seed,
+                                config_file=config_file, out_dir=out_dir)
+
+
+def _debug(ctx: click.Context) -> bool:
+    obj = ctx.find_object(RunContext)
+    return bool(obj and obj.debug) or "--debug" in sys.argv
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console-script entry point. Exit codes: 0 ok, 1 failure, 2 usage error, 1 on Ctrl-C."""
+    cli.main(args=argv, prog_name="emoreact")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,1 @@
+"""Packaged configuration: ``default.toml`` and robot models under ``robots/``."""
