@@ -24,6 +24,12 @@ test: install
 # The whole system on the embedded synthetic data; stages skip work whose inputs are unchanged.
 reproduce: install
 	$(BIN)/emoreact --out $(OUT) prepare
+	# [fit-aam]
+	# [train]
+	# [xinren]
+	# [trajectory]
+	# [react]
+	# [report]
 
 bench: install
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
