@@ -1,0 +1,342 @@
+"""Importers of real face data sets into a :class:`~emoreact.pipeline.dataset.FaceDataset`.
+
+``pts``  A folder of images with iBUG ``.pts`` files beside them (300-W, HELEN, LFPW, iBUG): 68
+         points, 1-based pixel coordinates. Each face is cropped to a square of ``margin`` × its
+         landmark extent (centred on the landmarks, padded by edge replication), resized to
+         ``size`` × ``size``, and its landmarks moved with it. Subjects are unknown in these sets:
+         a subject is the file name less a trailing frame/face index (``photo_f00148_face0`` →
+         ``photo``), so faces cut from one photo or one video stay in one split.
+``cmu``  The CMU Face Images set (Mitchell, *Machine Learning*, ch. 4; used by seed 000):
+         ``userid_pose_expression_eyes[_scale].pgm``, poses straight/left/right/up, expressions
+         neutral/happy/sad/angry, eyes open/sunglasses, scale absent = 128×120, 2 = 64×60,
+         4 = 32×30 (width × height). One scale is imported (the finest present unless asked). No
+         landmarks (markup ``"none"``). Expressions map to classes and, on the sad–happy axis,
+         to levels (the set poses one intensity of each): neutral → 3.0, happy → 4.5, sad → 1.5;
+         angry has no place on that axis, so its level is unknown (NaN) and its class is angry.
+         Pose: straight → (0, 0, 0); left/right/up are stored as the pose name in ``attrs`` and
+         NaN angles (the set does not give them).
+``imm``  The IMM face database (Stegmann et al. 2003): ``.asf`` files with 58 points in relative
+         coordinates beside 640×480 JPEGs named ``PP-Tg.jpg`` (person PP, image type T, gender g).
+         Types: 1 neutral frontal, 2 happy (closed-mouth smile), 3 and 4 rotated ±30°, 5 spot
+         light, 6 arbitrary expression (unknown level). Cropped and resized like ``pts``.
+
+Every importer fails with one :class:`~emoreact.pipeline.errors.InputError` naming the file for a
+missing or empty folder, an unreadable image, a malformed landmark file, mismatched point counts,
+or a PGM of the wrong size; nothing is written in that case.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .dataset import EXPRESSIONS, FaceDataset, subject_split
+from .errors import InputError
+
+__all__ = ["import_dataset", "import_pts", "import_cmu", "import_imm", "read_pts", "read_asf",
+           "IMAGE_SUFFIXES"]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".ppm", ".tif", ".tiff")
+_CMU_SIZES = {1: (120, 128), 2: (60, 64), 4: (30, 32)}  # scale -> (height, width)
+_CMU_POSES = ("straight", "left", "right", "up")
+_CMU_LEVEL = {"neutral": 3.0, "happy": 4.5, "sad": 1.5, "angry": float("nan")}
+_CMU_NAME = re.compile(r"^(?P<user>[^_]+)_(?P<pose>[a-z]+)_(?P<expr>[a-z]+)_(?P<eyes>[a-z]+)"
+                       r"(?:_(?P<scale>[24]))?$")
+_IMM_NAME = re.compile(r"^(?P<person>\d+)-(?P<type>\d)(?P<gender>[mf])$")
+_IMM_LEVEL = {1: 3.0, 2: 4.0, 3: 3.0, 4: 3.0, 5: 3.0, 6: float("nan")}
+_SUBJECT_SUFFIX = re.compile(r"(_f\d+)?(_face\d+)?$")
+
+Progress = Callable[[Iterable], Iterable]
+
+
+def _identity(it: Iterable) -> Iterable:
+    return it
+
+
+# ---------------------------------------------------------------------------- landmark files
+
+
+def read_pts(path: str | Path) -> np.ndarray:
+    """Read an iBUG ``.pts`` file.
+
+    Returns
+    -------
+    ndarray, shape (n_points, 2), float32
+        0-based pixel coordinates (the file's are 1-based), x then y.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8", errors="strict")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{p}: cannot read landmark file ({exc})") from None
+    header = re.search(r"n_points\s*:\s*(\d+)", text)
+    body = re.search(r"\{(.*)\}", text, re.S)
+    if not header or not body:
+        raise InputError(f"{p}: malformed .pts file (needs 'n_points:' and a {{ ... }} block)")
+    rows = [line.split() for line in body.group(1).strip().splitlines() if line.strip()]
+    try:
+        pts = np.array([[float(r[0]), float(r[1])] for r in rows], dtype=np.float32)
+    except (ValueError, IndexError):
+        raise InputError(f"{p}: malformed .pts file (a point is not two numbers)") from None
+    if any(len(r) != 2 for r in rows):
+        raise InputError(f"{p}: malformed .pts file (a point is not two numbers)")
+    n = int(header.group(1))
+    if pts.shape[0] != n:
+        raise InputError(f"{p}: header says {n} points, file has {pts.shape[0]}")
+    if not np.isfinite(pts).all():
+        raise InputError(f"{p}: landmarks contain NaN or infinite values")
+    return pts - 1.0
+
+
+def read_asf(path: str | Path) -> tuple[np.ndarray, str]:
+    """Read an IMM ``.asf`` shape file.
+
+    Returns
+    -------
+    points : ndarray, shape (n_points, 2), float32
+        Relative coordinates in [0, 1] (multiply by the image width and height).
+    image_name : str
+        The image file the shape belongs to (the file's last non-comment line).
+    """
+    p = Path(path)
+    try:
+        lines = [ln.strip() for ln in p.read_text(encoding="latin-1").splitlines()]
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read shape file ({exc})") from None
+    lines = [ln for ln in lines if ln and not ln.startswith("#")]
+    try:
+        n = int(lines[0])
+        rows = [ln.split() for ln in lines[1:1 + n]]
+        pts = np.array([[float(r[2]), float(r[3])] for r in rows], dtype=np.float32)
+        image_name = lines[1 + n]
+    except (ValueError, IndexError):
+        raise InputError(f"{p}: malformed .asf file") from None
+    if pts.shape != (n, 2) or any(len(r) < 7 for r in rows):
+        raise InputError(f"{p}: malformed .asf file (expected {n} point rows of 7 fields)")
+    if not np.isfinite(pts).all() or (pts < -0.5).any() or (pts > 1.5).any():
+        raise InputError(f"{p}: .asf coordinates must be relative (0..1)")
+    return pts, image_name
+
+
+# ------------------------------------------------------------------------------------ images
+
+
+def _read_image(path: Path, color: bool) -> np.ndarray:
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)
+    if img is None or img.size == 0:
+        raise InputError(f"{path}: unreadable image")
+    return img
+
+
+def crop_to_landmarks(image: np.ndarray, points: np.ndarray, size: int,
+                      margin: float = 1.6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Crop a square ``margin`` × the landmark extent around the landmarks and resize it.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, 3), uint8
+    points : ndarray, shape (P, 2)
+    size : int
+        Output side in pixels.
+    margin : float
+
+    Returns
+    -------
+    crop : ndarray, shape (size, size[, 3]), uint8
+    points : ndarray, shape (P, 2), float32
+        Landmarks in the crop's pixels.
+    box : ndarray, shape (4,), float32
+        The landmarks' extent in the crop (x, y, w, h).
+    """
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    side = float(max(hi - lo)) * margin
+    if side <= 1:
+        raise InputError("landmarks span less than a pixel")
+    centre = (lo + hi) / 2.0
+    scale = size / side
+    # one affine map: crop offset and resize, with edge replication where the crop leaves the image
+    m = np.array([[scale, 0, size / 2.0 - scale * centre[0]],
+                  [0, scale, size / 2.0 - scale * centre[1]]], dtype=np.float64)
+    crop = cv2.warpAffine(image, m, (size, size), flags=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+    # Pixel centres: with warpAffine's convention a source pixel centre x maps to m @ [x, y, 1].
+    moved = (points @ m[:, :2].T + m[:, 2]).astype(np.float32)
+    lo2, hi2 = moved.min(axis=0), moved.max(axis=0)
+    return crop, moved, np.array([lo2[0], lo2[1], hi2[0] - lo2[0], hi2[1] - lo2[1]], np.float32)
+
+
+def _images_in(folder: Path, suffixes: tuple[str, ...]) -> list[Path]:
+    if not folder.exists():
+        raise InputError(f"{folder}: no such folder")
+    if not folder.is_dir():
+        raise InputError(f"{folder}: not a folder")
+    files = sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower() in suffixes)
+    return files
+
+
+def _subject_ids(keys: list[str]) -> np.ndarray:
+    lookup = {k: i for i, k in enumerate(sorted(set(keys)))}
+    return np.array([lookup[k] for k in keys], dtype=np.int32)
+
+
+def _assemble(images, landmarks, level, label, keys, pose, glasses, box, names, markup, source,
+              rng, attrs) -> FaceDataset:
+    subject = _subject_ids(keys)
+    return FaceDataset(
+        images=np.stack(images), landmarks=np.stack(landmarks),
+        has_landmarks=np.full(len(images), markup != "none"), level=level, label=label,
+        subject=subject, split=subject_split(subject, rng), pose=pose, glasses=glasses,
+        box=np.stack(box), names=names, markup=markup, source=source, attrs=attrs)
+
+
+# --------------------------------------------------------------------------------- importers
+
+
+def import_pts(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
+               color: bool = False, margin: float = 1.6,
+               progress: Progress = _identity) -> FaceDataset:
+    """Import a folder of images with iBUG ``.pts`` landmark files (see module docstring)."""
+    root = Path(folder)
+    files = [p for p in _images_in(root, IMAGE_SUFFIXES) if p.with_suffix(".pts").exists()]
+    if not files:
+        raise InputError(f"{root}: no images with a .pts file beside them")
+    images, marks, boxes, keys = [], [], [], []
+    n_points = None
+    for path in progress(files):
+        pts = read_pts(path.with_suffix(".pts"))
+        if n_points is None:
+            n_points = pts.shape[0]
+        elif pts.shape[0] != n_points:
+            raise InputError(f"{path.with_suffix('.pts')}: {pts.shape[0]} points, but earlier "
+                             f"files have {n_points}; one data set needs one markup")
+        crop, moved, box = crop_to_landmarks(_read_image(path, color), pts, size, margin)
+        images.append(crop)
+        marks.append(moved)
+        boxes.append(box)
+        keys.append(_SUBJECT_SUFFIX.sub("", path.stem))
+    n = len(images)
+    markup = "ibug68" if n_points == 68 else f"pts{n_points}"
+    return _assemble(images, marks, np.full(n, np.nan), np.full(n, -1), keys,
+                     np.full((n, 3), np.nan), np.zeros(n), boxes,
+                     [str(p.relative_to(root)) for p in files], markup, "pts", rng,
+                     {"folder": str(root), "crop_margin": margin})
+
+
+def import_cmu(folder: str | Path, rng: np.random.Generator, *, scale: int | None = None,
+               progress: Progress = _identity) -> FaceDataset:
+    """Import the CMU Face Images set (see module docstring)."""
+    root = Path(folder)
+    found = []
+    for path in _images_in(root, (".pgm",)):
+        m = _CMU_NAME.match(path.stem)
+        if not m:
+            raise InputError(f"{path}: not a CMU face file name "
+                             "(userid_pose_expression_eyes[_scale].pgm)")
+        g = m.groupdict()
+        if g["pose"] not in _CMU_POSES or g["expr"] not in _CMU_LEVEL or \
+                g["eyes"] not in ("open", "sunglasses"):
+            raise InputError(f"{path}: unknown pose, expression or eyes in the name")
+        found.append((path, g, int(g["scale"] or 1)))
+    if not found:
+        raise InputError(f"{root}: no .pgm files")
+    scales = sorted({s for _, _, s in found})
+    chosen = scales[0] if scale is None else scale
+    if chosen not in _CMU_SIZES:
+        raise InputError(f"CMU scale must be 1, 2 or 4, got {scale}")
+    found = [f for f in found if f[2] == chosen]
+    if not found:
+        raise InputError(f"{root}: no files at scale {chosen} (found scales {scales})")
+    h, w = _CMU_SIZES[chosen]
+    images, keys, level, label, pose, glasses, names, poses = [], [], [], [], [], [], [], []
+    for path, g, _ in progress(found):
+        img = _read_image(path, color=False)
+        if img.shape != (h, w):
+            raise InputError(f"{path}: image is {img.shape[1]}×{img.shape[0]}, expected "
+                             f"{w}×{h} for scale {chosen}")
+        images.append(img)
+        keys.append(g["user"])
+        level.append(_CMU_LEVEL[g["expr"]])
+        label.append(EXPRESSIONS.index(g["expr"]))
+        pose.append((0.0, 0.0, 0.0) if g["pose"] == "straight" else (np.nan,) * 3)
+        poses.append(g["pose"])
+        glasses.append(2 if g["eyes"] == "sunglasses" else 0)
+        names.append(str(path.relative_to(root)))
+    n = len(images)
+    box = [np.array([0, 0, w, h], np.float32)] * n
+    return _assemble(images, [np.zeros((0, 2), np.float32)] * n, np.array(level), np.array(label),
+                     keys, np.array(pose), np.array(glasses), box, names, "none", "cmu", rng,
+                     {"folder": str(root), "scale": chosen, "pose_names": poses,
+                      "level_map": {k: (None if np.isnan(v) else v) for k, v in _CMU_LEVEL.items()}})
+
+
+def import_imm(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
+               color: bool = False, margin: float = 1.6,
+               progress: Progress = _identity) -> FaceDataset:
+    """Import the IMM face database (see module docstring)."""
+    root = Path(folder)
+    if not root.is_dir():
+        raise InputError(f"{root}: no such folder")
+    files = sorted(root.rglob("*.asf"))
+    if not files:
+        raise InputError(f"{root}: no .asf files")
+    images, marks, boxes, keys, level, label, names = [], [], [], [], [], [], []
+    n_points = None
+    for asf in progress(files):
+        rel, image_name = read_asf(asf)
+        if n_points is None:
+            n_points = rel.shape[0]
+        elif rel.shape[0] != n_points:
+            raise InputError(f"{asf}: {rel.shape[0]} points, earlier files have {n_points}")
+        path = asf.with_name(image_name)
+        img = _read_image(path, color)
+        pts = rel * np.array([img.shape[1], img.shape[0]], np.float32)
+        crop, moved, box = crop_to_landmarks(img, pts, size, margin)
+        m = _IMM_NAME.match(asf.stem)
+        kind = int(m.group("type")) if m else 6
+        images.append(crop)
+        marks.append(moved)
+        boxes.append(box)
+        keys.append(m.group("person") if m else asf.stem)
+        level.append(_IMM_LEVEL.get(kind, np.nan))
+        label.append({1: 6, 2: 3, 3: 6, 4: 6, 5: 6}.get(kind, -1))
+        names.append(str(path.relative_to(root)))
+    n = len(images)
+    markup = "imm58" if n_points == 58 else f"asf{n_points}"
+    return _assemble(images, marks, np.array(level), np.array(label), keys,
+                     np.full((n, 3), np.nan), np.zeros(n), boxes, names, markup, "imm", rng,
+                     {"folder": str(root), "crop_margin": margin})
+
+
+def import_dataset(kind: str, folder: str | Path, rng: np.random.Generator, *,
+                   size: int = 128, color: bool = False, progress: Progress = _identity,
+                   cmu_scale: int | None = None) -> FaceDataset:
+    """Import a real data set: ``kind`` is ``"pts"``, ``"cmu"`` or ``"imm"``.
+
+    Parameters
+    ----------
+    kind : str
+    folder : path-like
+    rng : numpy.random.Generator
+        Draws the subject-disjoint split.
+    size : int
+        Side of the square crops (``pts`` and ``imm``).
+    color : bool
+        Keep colour (BGR) instead of grey (``pts`` and ``imm``; CMU is grey).
+    progress : callable
+        Wraps the file iterable (e.g. a tqdm bar).
+    cmu_scale : int, optional
+        CMU scale to import (1, 2 or 4); default the finest present.
+    """
+    if size < 16:
+        raise InputError(f"image size must be at least 16 px, got {size}")
+    if kind == "pts":
+        return import_pts(folder, rng, size=size, color=color, progress=progress)
+    if kind == "cmu":
+        return import_cmu(folder, rng, scale=cmu_scale, progress=progress)
+    if kind == "imm":
+        return import_imm(folder, rng, size=size, color=color, progress=progress)
+    raise InputError(f"unknown data set kind {kind!r}; expected pts, cmu or imm")
