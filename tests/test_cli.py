@@ -27,6 +27,6 @@ def test_unknown_command_is_a_one_line_usage_error():
 
 
 def test_bad_option_value_is_exit_2():
-    res = subprocess.run([str(EMOREACT), "--seed", "abc", "--help"], capture_output=True, text=True)
-    assert res.returncode == 2 and "emoreact: error:" in res.stderr
+    res = subprocess.run([str(EMOREACT), "--seed", "abc", "prepare"], capture_output=True, text=True)
+    assert res.returncode == 2 and "Invalid value for '--seed'" in res.stderr
     assert "Traceback" not in res.stderr
