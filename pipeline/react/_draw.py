@@ -1,0 +1,301 @@
+"""The annotated video frame: the face with its landmarks, the level as a bar, the HOAP-3 as a
+stick figure and the seven XIN-REN servo values as bars.
+
+The stick figure is a front view of the HOAP-3 upper body from its joint angles by simple forward
+kinematics with the published arm links (``facts/hoap3.md``: shoulder → elbow 0.111 m, elbow →
+hand 0.171 m, shoulders ±0.111 m apart from the centre) and the manual's conventions: q = 0 holds
+the arm straight forward, shoulder pitch +90° hangs it down, left roll + is outward (the right arm
+mirrors it), torsion turns the elbow's bending plane about the upper arm, elbow flexion is negative.
+The chain is ``Ry(pitch) · Rz(±roll) · Rx(torsion)`` then ``Ry(elbow)`` at the elbow, in the torso
+frame (x forward, y to the robot's left, z up); the viewer faces the robot, so the robot's left
+arm is drawn on the image's right.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = [
+    "UPPER_ARM", "FOREARM", "SHOULDER_Y", "SHOULDER_Z",
+    "arm_points", "stick_figure", "annotate_frame", "VideoSink", "PANEL_WIDTH",
+]
+
+UPPER_ARM = 0.111   # m, ARM_LINK2
+FOREARM = 0.171     # m, ARM_LINK3
+SHOULDER_Y = 0.111  # m, shoulder from the centre line
+SHOULDER_Z = 0.125  # m, shoulder above the waist-pitch axis
+PANEL_WIDTH = 260   # px, the side panel beside the video frame
+_MIN_HEIGHT = 300   # px, frames smaller than this are enlarged so the panel fits
+
+_COLOURS = {"sad": (200, 120, 40), "happy": (40, 170, 240), None: (160, 160, 160)}
+
+
+def _ry(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def arm_points(q: np.ndarray, side: str) -> np.ndarray:
+    """Shoulder, elbow and hand of one 4-DOF HOAP-3 arm in the torso frame.
+
+    Parameters
+    ----------
+    q : array-like, shape (4,)
+        Shoulder pitch, shoulder roll, shoulder torsion, elbow, rad (manual's DH angles).
+    side : {"left", "right"}
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        Rows: shoulder, elbow, hand; columns x (forward), y (left), z (up), m.
+    """
+    if side not in ("left", "right"):
+        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+    pitch, roll, torsion, elbow = (float(v) for v in q)
+    sgn = 1.0 if side == "left" else -1.0
+    shoulder = np.array([0.0, sgn * SHOULDER_Y, SHOULDER_Z])
+    # roll about z turns the arm toward +y: outward for the left arm (roll +), and for the right
+    # arm too with its mirrored range (−96…1°, outward is roll −), so one formula serves both
+    r_upper = _ry(pitch) @ _rz(roll) @ _rx(torsion)
+    elbow_p = shoulder + r_upper @ np.array([UPPER_ARM, 0.0, 0.0])
+    hand = elbow_p + r_upper @ _ry(elbow) @ np.array([FOREARM, 0.0, 0.0])
+    return np.stack([shoulder, elbow_p, hand])
+
+
+def stick_figure(q_left: np.ndarray, q_right: np.ndarray,
+                 head: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Front-view polylines of the HOAP-3 upper body.
+
+    Parameters
+    ----------
+    q_left, q_right : array-like, shape (4,)
+        Arm joint angles, rad (see :func:`arm_points`).
+    head : array-like, shape (3,), optional
+        Head torsion (yaw), pitch, roll, rad.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``"left"``, ``"right"``: (3, 2) shoulder/elbow/hand; ``"torso"``: (5, 2) outline;
+        ``"head"``: (1, 2) centre; ``"nose"``: (2, 2) centre → gaze tip. Columns are the image
+        plane seen from the front: u = y (robot's left to the right), v = z (up), m.
+    """
+    out: dict[str, np.ndarray] = {}
+    for side, q in (("left", q_left), ("right", q_right)):
+        out[side] = arm_points(q, side)[:, 1:]
+    out["torso"] = np.array([[-SHOULDER_Y, SHOULDER_Z], [SHOULDER_Y, SHOULDER_Z],
+                             [0.07, -0.08], [-0.07, -0.08], [-SHOULDER_Y, SHOULDER_Z]])
+    centre = np.array([0.0, SHOULDER_Z + 0.075])
+    out["head"] = centre[None, :]
+    yaw, pitch, roll = (0.0, 0.0, 0.0) if head is None else (float(v) for v in head)
+    gaze = np.array([1.0, 0.0, 0.0])
+    gaze = _rz(yaw) @ _ry(pitch) @ _rx(roll) @ gaze
+    out["nose"] = np.stack([centre, centre + 0.045 * gaze[1:]])
+    return out
+
+
+# ------------------------------------------------------------------------------------ drawing
+
+
+def _bar(img: np.ndarray, x: int, y: int, w: int, h: int, frac: float, colour, label: str,
+         value: str) -> None:
+    cv2.rectangle(img, (x, y), (x + w, y + h), (90, 90, 90), 1)
+    if np.isfinite(frac):
+        fw = int(round(np.clip(frac, 0.0, 1.0) * (w - 2)))
+        if fw > 0:
+            cv2.rectangle(img, (x + 1, y + 1), (x + 1 + fw, y + h - 1), colour, -1)
+    cv2.putText(img, label, (x - 38, y + h - 2), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (220, 220, 220), 1,
+                cv2.LINE_AA)
+    cv2.putText(img, value, (x + w + 4, y + h - 2), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                (220, 220, 220), 1, cv2.LINE_AA)
+
+
+def _level_bar(img: np.ndarray, x: int, y: int, w: int, raw: float, smoothed: float,
+               band: tuple[float, float], kind: str | None) -> None:
+    h = 16
+    cv2.putText(img, "emotion level", (x, y - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (230, 230, 230),
+                1, cv2.LINE_AA)
+
+    def px(level: float) -> int:
+        return x + int(round((np.clip(level, 1.0, 5.0) - 1.0) / 4.0 * w))
+
+    cv2.rectangle(img, (px(band[0]), y), (px(band[1]), y + h), (70, 70, 70), -1)  # neutral band
+    cv2.rectangle(img, (x, y), (x + w, y + h), (120, 120, 120), 1)
+    if np.isfinite(smoothed):
+        cv2.rectangle(img, (px(3.0), y + 3), (px(smoothed), y + h - 3), _COLOURS.get(kind, (0, 200, 0))
+                      if kind else (0, 200, 0), -1)
+    if np.isfinite(raw):
+        cv2.line(img, (px(raw), y - 2), (px(raw), y + h + 2), (255, 255, 255), 1)
+    for lv in range(1, 6):
+        cv2.putText(img, str(lv), (px(lv) - 3, y + h + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.33,
+                    (200, 200, 200), 1, cv2.LINE_AA)
+    txt = "raw --" if not np.isfinite(raw) else f"raw {raw:.2f}"
+    txt += "  smooth --" if not np.isfinite(smoothed) else f"  smooth {smoothed:.2f}"
+    cv2.putText(img, txt, (x, y + h + 26), cv2.FONT_HERSHEY_SIMPLEX, 0.36, (230, 230, 230), 1,
+                cv2.LINE_AA)
+
+
+def _draw_stick(img: np.ndarray, cx: int, cy: int, scale: float, fig: dict[str, np.ndarray],
+                colour) -> None:
+    def pts(a: np.ndarray) -> np.ndarray:
+        return np.stack([cx + a[:, 0] * scale, cy - a[:, 1] * scale], axis=1).round().astype(np.int32)
+
+    cv2.polylines(img, [pts(fig["torso"])], True, (150, 150, 150), 2, cv2.LINE_AA)
+    c = pts(fig["head"])[0]
+    cv2.circle(img, (int(c[0]), int(c[1])), int(0.05 * scale), (200, 200, 200), 2, cv2.LINE_AA)
+    nose = pts(fig["nose"])
+    cv2.line(img, tuple(map(int, nose[0])), tuple(map(int, nose[1])), (200, 200, 200), 1, cv2.LINE_AA)
+    for side in ("left", "right"):
+        a = pts(fig[side])
+        cv2.polylines(img, [a], False, colour, 3, cv2.LINE_AA)
+        for p in a:
+            cv2.circle(img, (int(p[0]), int(p[1])), 3, (255, 255, 255), -1, cv2.LINE_AA)
+
+
+def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.ndarray | None,
+                   raw: float, smoothed: float, band: tuple[float, float],
+                   gesture: str | None, clock: float, duration: float, hold: bool,
+                   q_left: np.ndarray, q_right: np.ndarray, head: np.ndarray | None,
+                   servos: np.ndarray | None, time_s: float, verdict: str = "") -> np.ndarray:
+    """One frame of the annotated video.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, 3), uint8
+        The video frame (BGR); not modified.
+    landmarks : ndarray, shape (68, 2), optional
+        Tracked landmarks, px; None without a face.
+    box : ndarray, shape (4,), optional
+        Face box x, y, w, h px.
+    raw, smoothed : float
+        Network and smoothed level (NaN when unknown).
+    band : (float, float)
+        The neutral band drawn on the level bar.
+    gesture : str or None
+        Kind of gesture playing ("sad", "happy") or None at rest.
+    clock, duration : float
+        Gesture clock and total time, s (ignored at rest).
+    hold : bool
+        No face this frame: the robots hold their pose.
+    q_left, q_right : ndarray, shape (4,)
+        HOAP-3 arm angles, rad; ``head`` (3,) yaw, pitch, roll or None.
+    servos : ndarray, shape (7,), optional
+        XIN-REN servo values 0..255.
+    time_s : float
+        Video time, s.
+    verdict : str
+        Short HOAP-3 verification verdict of the playing gesture (e.g. "ok", "torque").
+
+    Returns
+    -------
+    ndarray, shape (max(H', 300), W' + 260, 3), uint8
+        The frame (enlarged by an integer factor to at least 300 px high) and the panel.
+    """
+    h, w = image.shape[:2]
+    k = max(1, int(np.ceil(_MIN_HEIGHT / h)))
+    frame = image if k == 1 else cv2.resize(image, (w * k, h * k), interpolation=cv2.INTER_NEAREST)
+    frame = frame.copy()
+    H, W = frame.shape[:2]
+    if landmarks is not None and np.isfinite(landmarks).all():
+        for x, y in np.asarray(landmarks, dtype=np.float64) * k:
+            cv2.circle(frame, (int(round(x)), int(round(y))), 2 if k == 1 else 3, (0, 255, 0), -1,
+                       cv2.LINE_AA)
+    if box is not None and np.isfinite(box).all():
+        x, y, bw, bh = (np.asarray(box, dtype=np.float64) * k).round().astype(int)
+        cv2.rectangle(frame, (x, y), (x + bw, y + bh), (255, 200, 0), 1)
+    if hold:
+        cv2.putText(frame, "no face: robots hold", (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
+                    (0, 0, 255), 2, cv2.LINE_AA)
+    cv2.putText(frame, f"t={time_s:6.2f}s", (8, H - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                (255, 255, 255), 1, cv2.LINE_AA)
+    panel = np.full((H, PANEL_WIDTH, 3), 30, dtype=np.uint8)
+    _level_bar(panel, 14, 22, PANEL_WIDTH - 28, raw, smoothed, band, gesture)
+    if gesture is None:
+        title = "HOAP-3: rest"
+    else:
+        title = f"HOAP-3: {gesture} {clock:4.1f}/{duration:.1f}s"
+        if verdict:
+            title += f" [{verdict}]"
+    cv2.putText(panel, title, (10, 84), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (230, 230, 230), 1,
+                cv2.LINE_AA)
+    fig = stick_figure(q_left, q_right, head)
+    fig_h = max(80, H - 84 - 120)
+    scale = fig_h / 0.62  # the figure spans about 0.62 m from hands up to the head
+    _draw_stick(panel, PANEL_WIDTH // 2, 92 + int(0.36 * scale), scale, fig,
+                _COLOURS.get(gesture, (160, 160, 160)))
+    y0 = H - 8 - 7 * 14
+    cv2.putText(panel, "XIN-REN servos", (10, y0 - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                (230, 230, 230), 1, cv2.LINE_AA)
+    for i in range(7):
+        v = np.nan if servos is None else float(servos[i])
+        _bar(panel, 52, y0 + 14 * i, PANEL_WIDTH - 96, 10, v / 255.0, (80, 200, 120),
+             f"s{i + 1}", "--" if not np.isfinite(v) else f"{v:3.0f}")
+    return np.concatenate([frame, panel], axis=1)
+
+
+class VideoSink:
+    """An MP4 writer that only appears under its final name once it is complete.
+
+    Frames go to ``<name>.partial.mp4``; :meth:`close` renames it to ``path``, :meth:`abort` (or
+    an exception inside a ``with`` block) deletes it, so an interrupted run never leaves an
+    annotated video that looks complete.
+    """
+
+    def __init__(self, path: str | os.PathLike, fps: float, fourcc: str = "mp4v"):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.partial = self.path.with_name(self.path.stem + ".partial" + self.path.suffix)
+        self.fps = float(fps)
+        self.fourcc = fourcc
+        self._writer: cv2.VideoWriter | None = None
+        self.n_frames = 0
+
+    def write(self, frame: np.ndarray) -> None:
+        if self._writer is None:
+            h, w = frame.shape[:2]
+            self._writer = cv2.VideoWriter(os.fspath(self.partial),
+                                           cv2.VideoWriter_fourcc(*self.fourcc), self.fps, (w, h))
+            if not self._writer.isOpened():
+                raise InputError(f"{self.path}: OpenCV cannot write {self.fourcc!r} video here")
+            self._size = (w, h)
+        if (frame.shape[1], frame.shape[0]) != self._size:
+            raise ValueError(f"frame size {frame.shape[1]}x{frame.shape[0]} != {self._size}")
+        self._writer.write(np.ascontiguousarray(frame))
+        self.n_frames += 1
+
+    def close(self) -> Path:
+        if self._writer is None:
+            raise InputError(f"{self.path}: no frames to write")
+        self._writer.release()
+        self._writer = None
+        os.replace(self.partial, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+        self.partial.unlink(missing_ok=True)
+
+    def __enter__(self) -> "VideoSink":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:  # noqa: ANN001
+        if exc_type is not None:
+            self.abort()

@@ -1,0 +1,158 @@
+"""When the HOAP-3 reacts, with which gesture, and how fast: seed 000's continuous adaptation.
+
+Seed 000 §4 ("the trajectories can be modified to go faster or slower"): the sad and the happy
+gesture are splines parameterised by time, and their total time follows the emotion level —
+8 s for *very sad* changing linearly to 4 s towards neutral for the sad gesture, 4 s for *very
+happy* changing linearly to 8 s towards neutral for the happy one. (The seed's sentence for the sad
+side reads "rises linearly to 4s, then the trajectory is faster": the time *falls* from 8 s to
+4 s; we read "rises" as the speed rising.) The seed does not say when a gesture starts; its robot
+reacts "dynamically to the facial gestures" at 25 frames/s, so here:
+
+* a gesture starts on the first frame whose smoothed level leaves the neutral band; its kind and
+  duration are decided from the smoothed level *at that frame* (by the law passed in, normally
+  :func:`emoreact.pipeline.hoap3.gesture_for_level`, which owns the band and the 4–8 s law);
+* a gesture, once started, plays to its end (a trajectory verified for torque is not cut off
+  mid-way); the next one is decided at that end from the level then — the same gesture again,
+  the other gesture, or rest if the level is back in the neutral band;
+* on frames without a face the robot holds its pose: the gesture clock stops and resumes with the
+  face, so a gesture is never played blind, and no gesture starts without a face.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+
+__all__ = ["Gesture", "ReactionSchedule", "schedule_reactions"]
+
+#: ``level -> (kind or None, duration s)``; None means the level is in the neutral band.
+GestureLaw = Callable[[float], "tuple[str | None, float]"]
+
+
+@dataclass(frozen=True)
+class Gesture:
+    """One scheduled gesture.
+
+    Attributes
+    ----------
+    kind : str
+        ``"sad"`` or ``"happy"`` (whatever the law returns).
+    level : float
+        Smoothed level at its start frame, the one its duration was decided from.
+    duration : float
+        Trajectory time, s (gesture clock; wall time is longer by any no-face holds).
+    start : int
+        First frame (gesture clock 0).
+    stop : int
+        One past its last frame (the frame where the next decision is taken), or ``n_frames``
+        when the video ends first.
+    completed : bool
+        False when the video ended before the gesture did.
+    """
+
+    kind: str
+    level: float
+    duration: float
+    start: int
+    stop: int
+    completed: bool
+
+
+@dataclass
+class ReactionSchedule:
+    """The per-frame HOAP-3 plan: which gesture plays and where on its clock.
+
+    Attributes
+    ----------
+    gesture : ndarray, shape (n_frames,), int32
+        Index into :attr:`gestures`; -1 while the robot rests.
+    clock : ndarray, shape (n_frames,), float64
+        Gesture time in s at each frame, 0..duration; NaN while resting.
+    hold : ndarray, shape (n_frames,), bool
+        Frames where the robot holds its pose because no face was seen.
+    gestures : list of Gesture
+    fps : float
+    """
+
+    gesture: np.ndarray
+    clock: np.ndarray
+    hold: np.ndarray
+    gestures: list[Gesture] = field(default_factory=list)
+    fps: float = 25.0
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.gesture.shape[0])
+
+
+def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
+                       law: GestureLaw) -> ReactionSchedule:
+    """Plan the gestures frame by frame from the smoothed level.
+
+    Parameters
+    ----------
+    level : ndarray, shape (n_frames,)
+        Smoothed level 1..5 (NaN where nothing is known yet).
+    face_found : ndarray, shape (n_frames,), bool
+        False on frames without a face: the robot holds.
+    fps : float
+        Frame rate; the gesture clock advances 1/fps per frame with a face.
+    law : callable
+        ``law(level) -> (kind, duration_s)``, kind None inside the neutral band.
+
+    Returns
+    -------
+    ReactionSchedule
+    """
+    lv = np.asarray(level, dtype=np.float64)
+    ff = np.asarray(face_found, dtype=bool)
+    if lv.ndim != 1 or ff.shape != lv.shape:
+        raise InputError(f"level {lv.shape} and face_found {ff.shape} must be (n_frames,) alike")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ConfigError(f"frame rate must be > 0, got {fps}")
+    n = lv.shape[0]
+    dt = 1.0 / fps
+    gesture = np.full(n, -1, dtype=np.int32)
+    clock = np.full(n, np.nan)
+    hold = np.zeros(n, dtype=bool)
+    gestures: list[Gesture] = []
+    active: dict | None = None
+
+    def decide(t: int) -> dict | None:
+        kind, duration = law(float(lv[t]))
+        if kind is None:
+            return None
+        if not (np.isfinite(duration) and duration > 0):
+            raise ConfigError(f"gesture law gave duration {duration} s for level {lv[t]:.3f}")
+        return {"kind": str(kind), "level": float(lv[t]), "duration": float(duration),
+                "start": t, "clock": 0.0}
+
+    def close(t: int, completed: bool) -> None:
+        assert active is not None
+        gestures.append(Gesture(active["kind"], active["level"], active["duration"],
+                                active["start"], t, completed))
+
+    for t in range(n):
+        seen = bool(ff[t]) and np.isfinite(lv[t])
+        if active is not None:
+            if seen:
+                active["clock"] += dt
+                if active["clock"] >= active["duration"] - 1e-9:
+                    close(t, True)  # the gesture ended: decide the next from the level now
+                    active = None
+            else:
+                hold[t] = True
+        if active is None and seen:
+            active = decide(t)
+        elif active is None and not seen:
+            hold[t] = True
+        if active is not None:
+            gesture[t] = len(gestures)
+            clock[t] = active["clock"]
+    if active is not None:
+        close(n, False)
+    return ReactionSchedule(gesture, clock, hold, gestures, float(fps))

@@ -1,0 +1,253 @@
+"""emoreact react: frames, smoothing, the reaction scheduler, drawing, outputs and the CLI."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from emoreact.pipeline.errors import ConfigError, InputError
+from emoreact.pipeline.react import (
+    VideoSink,
+    annotate_frame,
+    arm_points,
+    exponential_level,
+    iter_frames,
+    kalman_level,
+    plot_level,
+    probe_video,
+    schedule_reactions,
+    smooth_level,
+    stick_figure,
+    write_frames_csv,
+)
+
+FPS = 25.0
+BAND = (2.5, 3.5)
+
+
+def seed_law(level: float):
+    """Seed 000 §4: sad 8 s at level 1 → 4 s at the band; happy 4 s at level 5 → 8 s at the band."""
+    if BAND[0] <= level <= BAND[1]:
+        return None, 0.0
+    if level < BAND[0]:
+        return "sad", 8.0 - 4.0 * (level - 1.0) / (BAND[0] - 1.0)
+    return "happy", 4.0 + 4.0 * (5.0 - level) / (5.0 - BAND[1])
+
+
+# ---------------------------------------------------------------------------------- smoothing
+
+
+@pytest.mark.parametrize("kind", ["kalman", "exponential"])
+def test_smoothing_suppresses_one_frame_outlier(kind):
+    rng = np.random.default_rng(1)
+    raw = 3.0 + rng.normal(0, 0.05, 200)
+    raw[120] = 5.0  # one badly fitted frame, two levels off
+    out = smooth_level(raw, FPS, {"smoothing": kind})
+    assert abs(out[120] - 3.0) < 0.35, out[118:124]
+    assert np.nanmax(np.abs(out[100:] - 3.0)) < 0.35
+    # ... and the outlier alone never leaves the neutral band, so no gesture starts
+    sched = schedule_reactions(out, np.ones(200, bool), FPS, seed_law)
+    assert sched.gestures == []
+
+
+def test_kalman_follows_a_real_step_after_gating():
+    raw = np.r_[np.full(50, 3.0), np.full(50, 4.5)]
+    out = kalman_level(raw, FPS)
+    # a sustained change is accepted after a few gated frames and followed within ~1 s
+    assert out[49] == pytest.approx(3.0)
+    assert abs(out[99] - 4.5) < 0.1
+    assert np.argmax(out > 4.0) - 50 < 25
+
+
+def test_nan_frames_hold_the_level():
+    raw = np.r_[np.linspace(3.0, 4.0, 50), np.full(30, np.nan), np.full(20, 4.0)]
+    for out in (kalman_level(raw, FPS), exponential_level(raw, FPS)):
+        hold = out[50:80]
+        assert np.isfinite(hold).all()
+        assert np.ptp(hold) < 1e-9  # held, no trend extrapolated across the gap
+    lead = np.r_[np.full(5, np.nan), np.full(5, 3.2)]
+    assert np.isnan(kalman_level(lead, FPS)[:5]).all()
+
+
+def test_smoothing_rejects_bad_options():
+    with pytest.raises(ConfigError, match="smoothing must be"):
+        smooth_level(np.ones(5), FPS, {"smoothing": "median"})
+    with pytest.raises(ConfigError):
+        exponential_level(np.ones(5), FPS, tau=0)
+    with pytest.raises(InputError):
+        kalman_level(np.array([3.0, np.inf]), FPS)
+
+
+# ---------------------------------------------------------------------------------- scheduler
+
+
+@pytest.mark.parametrize("level,kind,duration", [(1.0, "sad", 8.0), (2.0, "sad", 8.0 - 4.0 / 1.5),
+                                                 (5.0, "happy", 4.0), (4.25, "happy", 6.0)])
+def test_schedule_duration_follows_the_level_law(level, kind, duration):
+    n = int(20 * FPS)
+    lv = np.r_[np.full(10, 3.0), np.full(n - 10, level)]
+    s = schedule_reactions(lv, np.ones(n, bool), FPS, seed_law)
+    g = s.gestures[0]
+    assert (g.kind, g.start) == (kind, 10)
+    assert g.duration == pytest.approx(duration)
+    # the gesture occupies duration*fps frames of clock, then the next is decided at its end
+    assert g.stop - g.start == int(np.ceil(duration * FPS - 1e-6))
+    assert s.gestures[1].start == g.stop and s.gestures[1].kind == kind
+    assert (s.gesture[:10] == -1).all() and np.isnan(s.clock[:10]).all()
+    assert s.clock[10] == 0 and np.allclose(np.diff(s.clock[10:g.stop]), 1 / FPS)
+
+
+def test_schedule_decides_next_at_the_end_and_rests_in_band():
+    n = 400
+    lv = np.full(n, 3.0)
+    lv[20:60] = 4.9   # starts a happy gesture (about 4.1 s), then the level falls back
+    s = schedule_reactions(lv, np.ones(n, bool), FPS, seed_law)
+    assert len(s.gestures) == 1
+    g = s.gestures[0]
+    assert g.kind == "happy" and g.level == pytest.approx(4.9)
+    assert (s.gesture[g.start:g.stop] == 0).all()  # plays to its end despite the level change
+    assert (s.gesture[g.stop:] == -1).all()        # level back in the band: rest
+    lv[g.stop:] = 1.0                              # ... or the other gesture at once
+    s2 = schedule_reactions(lv, np.ones(n, bool), FPS, seed_law)
+    assert s2.gestures[1].kind == "sad" and s2.gestures[1].start == g.stop
+    assert s2.gestures[1].duration == pytest.approx(8.0)
+
+
+def test_schedule_holds_on_no_face_frames():
+    n = 300
+    lv = np.full(n, 1.0)
+    face = np.ones(n, bool)
+    face[50:90] = False
+    s = schedule_reactions(lv, face, FPS, seed_law)
+    g = s.gestures[0]
+    assert g.start == 0
+    assert s.hold[50:90].all() and not s.hold[:50].any()
+    assert np.ptp(s.clock[49:90]) == 0   # the clock stops: the pose is held
+    assert s.clock[90] == pytest.approx(s.clock[49] + 1 / FPS)
+    # 8 s of gesture clock take 8 s + the 40 held frames of wall time
+    assert g.stop - g.start == 200 + 40
+    # no gesture starts without a face
+    s3 = schedule_reactions(lv, np.zeros(n, bool), FPS, seed_law)
+    assert s3.gestures == [] and s3.hold.all()
+    # unfinished at the end of the video
+    s4 = schedule_reactions(lv[:100], face[:100], FPS, seed_law)
+    assert s4.gestures[-1].completed is False and s4.gestures[-1].stop == 100
+
+
+# ------------------------------------------------------------------------------------- frames
+
+
+def _write_video(path: Path, n: int, size=(64, 48), fourcc="mp4v", fps=FPS) -> None:
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, size)
+    assert w.isOpened()
+    for i in range(n):
+        img = np.full((size[1], size[0], 3), (i * 10) % 255, np.uint8)
+        w.write(img)
+    w.release()
+
+
+@pytest.mark.parametrize("suffix,fourcc", [(".mp4", "mp4v"), (".avi", "MJPG")])
+def test_frames_from_a_video(tmp_path, suffix, fourcc):
+    p = tmp_path / f"clip{suffix}"
+    _write_video(p, 12, fourcc=fourcc, fps=12.5)
+    info = probe_video(p)
+    assert (info.kind, info.width, info.height) == ("video", 64, 48)
+    assert info.fps == pytest.approx(12.5)
+    frames = list(iter_frames(p))
+    assert len(frames) == 12
+    assert frames[3].time == pytest.approx(3 / 12.5)
+    assert frames[0].image.shape == (48, 64, 3) and frames[0].image.dtype == np.uint8
+    assert len(list(iter_frames(p, max_frames=5))) == 5
+
+
+def test_frames_from_a_folder_in_natural_order(tmp_path):
+    for i in (0, 1, 2, 10):
+        cv2.imwrite(str(tmp_path / f"f{i}.png"), np.full((20, 30), i * 20, np.uint8))
+    (tmp_path / "notes.txt").write_text("not a frame")
+    frames = list(iter_frames(tmp_path, folder_fps=10))
+    assert [int(f.image[0, 0, 0]) for f in frames] == [0, 20, 40, 200]  # f10 last, not after f1
+    assert frames[3].time == pytest.approx(0.3) and frames[0].image.shape == (20, 30, 3)
+
+
+def test_bad_frame_sources(tmp_path):
+    fake = tmp_path / "fake.mp4"
+    fake.write_text("this is not a video\n")
+    with pytest.raises(InputError, match="fake.mp4"):
+        probe_video(fake)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(InputError, match="no image files"):
+        list(iter_frames(empty))
+    with pytest.raises(InputError, match="no such"):
+        probe_video(tmp_path / "missing.mp4")
+    (empty / "a.png").write_bytes(b"garbage")
+    with pytest.raises(InputError, match="a.png"):
+        probe_video(empty)
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    cv2.imwrite(str(mixed / "1.png"), np.zeros((10, 10), np.uint8))
+    cv2.imwrite(str(mixed / "2.png"), np.zeros((12, 10), np.uint8))
+    with pytest.raises(InputError, match="differs"):
+        list(iter_frames(mixed))
+
+
+# ----------------------------------------------------------------------------- drawing, files
+
+
+def test_stick_figure_follows_the_manual_conventions():
+    down = arm_points(np.radians([90, 0, 0, 0]), "left")
+    assert np.allclose(down[2] - down[0], [0, 0, -(0.111 + 0.171)], atol=1e-12)
+    fwd = arm_points(np.zeros(4), "right")
+    assert np.allclose(fwd[2] - fwd[0], [0.282, 0, 0], atol=1e-12)
+    out_l = arm_points(np.radians([90, 90, 0, 0]), "left")
+    out_r = arm_points(np.radians([90, -90, 0, 0]), "right")
+    assert out_l[2, 1] > 0.3 and out_r[2, 1] < -0.3  # abduction is outward on both sides
+    bent = arm_points(np.radians([90, 0, 0, -90]), "left")
+    assert bent[2, 0] == pytest.approx(0.171) and bent[1, 2] == pytest.approx(bent[2, 2])
+    fig = stick_figure(np.radians([90, 0, 0, 0]), np.radians([90, 0, 0, 0]))
+    assert fig["left"][0, 0] > 0 > fig["right"][0, 0]  # robot's left drawn on the image right
+
+
+def test_annotated_frame_and_sink(tmp_path):
+    img = np.zeros((100, 120, 3), np.uint8)
+    lm = np.random.default_rng(0).uniform(20, 80, (68, 2))
+    kw = dict(box=np.array([20, 20, 60, 60.0]), raw=4.2, smoothed=4.0, band=BAND, gesture="happy",
+              clock=1.0, duration=5.0, hold=False, q_left=np.zeros(4), q_right=np.zeros(4),
+              head=None, servos=np.linspace(0, 255, 7), time_s=0.0)
+    a = annotate_frame(img, landmarks=lm, **kw)
+    assert a.shape[0] >= 300 and a.shape[1] > 120 * 3
+    assert (img == 0).all()  # input untouched
+    b = annotate_frame(img, landmarks=None, **{**kw, "hold": True, "servos": None})
+    assert a.shape == b.shape and not np.array_equal(a, b)
+    out = tmp_path / "a.mp4"
+    with VideoSink(out, FPS) as sink:
+        for _ in range(3):
+            sink.write(a)
+        assert sink.partial.exists() and not out.exists()  # never looks complete early
+        sink.close()
+    assert out.exists() and not sink.partial.exists()
+    assert len(list(iter_frames(out))) == 3
+    with pytest.raises(RuntimeError):
+        with VideoSink(tmp_path / "b.mp4", FPS) as sink:
+            sink.write(a)
+            raise RuntimeError("interrupted")
+    assert not (tmp_path / "b.mp4").exists() and not sink.partial.exists()
+
+
+def test_level_png_and_csv(tmp_path):
+    t = np.arange(100) / FPS
+    raw = np.r_[np.full(30, 3.0), np.full(70, 1.5)]
+    raw[60:65] = np.nan
+    sm = kalman_level(raw, FPS)
+    s = schedule_reactions(sm, np.isfinite(raw), FPS, seed_law)
+    png = plot_level(tmp_path / "level.png", t, raw, sm, s, BAND, truth=raw, title="x")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    p = write_frames_csv(tmp_path / "frames.csv", {"frame": np.arange(100), "raw": raw,
+                                                   "face": np.isfinite(raw)})
+    rows = list(csv.reader(p.open()))
+    assert rows[0] == ["frame", "raw", "face"] and len(rows) == 101
+    assert rows[61] == ["60", "", "0"] and rows[1] == ["0", "3", "1"]
