@@ -1,0 +1,225 @@
+"""Reading ``features.h5`` (schema ``emoreact.features``) into training splits, and the metrics.
+
+Rows are usable when the face was ``detected`` and the AAM fit ``converged`` and the level is known;
+a usable row with a non-finite feature is a damaged input (InputError), never silently dropped.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..artefacts import read_artefact
+from ..errors import ArtefactError, InputError
+
+__all__ = [
+    "FEATURES_SCHEMA",
+    "FeatureSplits",
+    "Standardiser",
+    "load_features",
+    "splits_from_arrays",
+    "level_class",
+    "round_level",
+    "evaluate",
+]
+
+FEATURES_SCHEMA = "emoreact.features"
+_NEEDED = ("features", "level", "subject", "split", "detected", "converged")
+
+
+@dataclass
+class Standardiser:
+    """``(x - mean) / std`` with training-split statistics (``std`` of a constant feature -> 1)."""
+
+    mean: np.ndarray  # (F,) float64
+    std: np.ndarray  # (F,) float64
+
+    @classmethod
+    def fit(cls, X: np.ndarray) -> "Standardiser":
+        X = np.asarray(X, dtype=np.float64)
+        std = X.std(axis=0)
+        return cls(mean=X.mean(axis=0), std=np.where(std > 1e-12, std, 1.0))
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return ((np.asarray(X, dtype=np.float64) - self.mean) / self.std).astype(np.float32)
+
+
+@dataclass
+class FeatureSplits:
+    """Usable rows of a features artefact by split (raw, not standardised).
+
+    Attributes
+    ----------
+    X, y, subject, row : dict of str to ndarray
+        Per split name (``"train"``, ``"val"``, ``"test"``): features ``(n, F)`` float32, levels
+        ``(n,)`` float32, subject ids ``(n,)``, and row indices into the artefact ``(n,)``.
+    feature_names : list of str
+    n_rows, n_dropped : int
+        Rows in the artefact, rows not usable (not detected / not converged / unknown level).
+    source : str
+        Path of the artefact, or ``"arrays"``.
+    """
+
+    X: dict
+    y: dict
+    subject: dict
+    row: dict
+    feature_names: list
+    n_rows: int
+    n_dropped: int
+    source: str = "arrays"
+
+    def n(self, split: str) -> int:
+        return int(self.y[split].shape[0])
+
+
+def splits_from_arrays(features, level, subject, split, detected, converged, feature_names,
+                       *, source: str = "arrays") -> FeatureSplits:
+    """Select usable rows and cut them into train / val / test.
+
+    Parameters
+    ----------
+    features : ndarray, shape (n, F)
+    level : ndarray, shape (n,)
+        1..5, NaN unknown.
+    subject, split : ndarray, shape (n,)
+        Split codes 0 train, 1 val, 2 test.
+    detected, converged : ndarray, shape (n,), bool
+    feature_names : sequence of str, length F
+    source : str
+        Named in error messages.
+
+    Raises
+    ------
+    InputError
+        Shapes disagree, a usable row has a non-finite feature, a level is outside [1, 5], or the
+        training split has no usable row.
+    """
+    X = np.asarray(features)
+    n = X.shape[0] if X.ndim == 2 else -1
+    if X.ndim != 2 or X.shape[1] < 1:
+        raise InputError(f"{source}: 'features' must be (n, F) with F >= 1, got shape {X.shape}")
+    names = [str(s) for s in np.asarray(feature_names, dtype=str).ravel()]
+    if len(names) != X.shape[1]:
+        raise InputError(f"{source}: {len(names)} feature_names for {X.shape[1]} feature columns")
+    if len(set(names)) != len(names):
+        raise InputError(f"{source}: feature_names are not unique")
+    cols = {}
+    for key, arr in (("level", level), ("subject", subject), ("split", split),
+                     ("detected", detected), ("converged", converged)):
+        a = np.asarray(arr).ravel()
+        if a.shape[0] != n:
+            raise InputError(f"{source}: {key!r} has {a.shape[0]} rows, features has {n}")
+        cols[key] = a
+    lev = cols["level"].astype(np.float64)
+    ok = cols["detected"].astype(bool) & cols["converged"].astype(bool) & np.isfinite(lev)
+    bad = ok & ~np.all(np.isfinite(X), axis=1)
+    if bad.any():
+        raise InputError(f"{source}: {int(bad.sum())} detected and converged rows have NaN/inf "
+                         f"features (first row {int(np.flatnonzero(bad)[0])})")
+    out_of_range = ok & ((lev < 1.0) | (lev > 5.0))
+    if out_of_range.any():
+        raise InputError(f"{source}: {int(out_of_range.sum())} levels outside [1, 5]")
+    sp = cols["split"].astype(np.int64)
+    Xs, ys, ss, rs = {}, {}, {}, {}
+    for code, name in enumerate(("train", "val", "test")):
+        idx = np.flatnonzero(ok & (sp == code))
+        Xs[name] = X[idx].astype(np.float32)
+        ys[name] = lev[idx].astype(np.float32)
+        ss[name] = cols["subject"][idx]
+        rs[name] = idx
+    if ys["train"].size == 0:
+        raise InputError(f"{source}: the training split has no usable rows (detected, converged, "
+                         f"level known) of {n}")
+    return FeatureSplits(X=Xs, y=ys, subject=ss, row=rs, feature_names=names, n_rows=n,
+                         n_dropped=int(n - ok.sum()), source=source)
+
+
+def load_features(path: str | os.PathLike) -> FeatureSplits:
+    """Read ``features.h5`` (CONTRACTS.md, schema ``emoreact.features`` v1) into splits.
+
+    Raises
+    ------
+    ArtefactError
+        Missing file, wrong schema, a needed array or the ``feature_names`` attribute missing.
+    InputError
+        See :func:`splits_from_arrays`.
+    """
+    art = read_artefact(path, FEATURES_SCHEMA, 1, names=_NEEDED)
+    names = art.attrs.get("feature_names")
+    if names is None:
+        raise ArtefactError(f"{path}: has no root attribute 'feature_names'")
+    if isinstance(names, str):
+        names = [names]
+    return splits_from_arrays(art["features"], art["level"], art["subject"], art["split"],
+                              art["detected"], art["converged"], list(names), source=str(path))
+
+
+# ------------------------------------------------------------------------------------- metrics
+
+
+def round_level(x: np.ndarray) -> np.ndarray:
+    """Round half up to the nearest integer level (``floor(x + 0.5)``; numpy's round is to even)."""
+    return np.floor(np.asarray(x, dtype=np.float64) + 0.5)
+
+
+def level_class(x: np.ndarray) -> np.ndarray:
+    """3 classes: 0 sad (< 2.5), 1 neutral (2.5 .. 3.5), 2 happy (> 3.5)."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.where(x < 2.5, 0, np.where(x > 3.5, 2, 1)).astype(np.int8)
+
+
+def evaluate(pred: np.ndarray, y: np.ndarray, subject: np.ndarray | None = None) -> dict:
+    """Held-out metrics of predicted levels.
+
+    The seed's "Success (%)" (Tables 1–2) is not defined in its text; emoreact defines it as the
+    share of faces whose rounded (half up) prediction equals the rounded label — the 1..5 level
+    read as a 5-class answer — and applies it to every method.
+
+    Parameters
+    ----------
+    pred, y : ndarray, shape (n,)
+        Clipped predictions and true levels.
+    subject : ndarray, shape (n,), optional
+        Per-subject spread of MAE and success.
+
+    Returns
+    -------
+    dict
+        ``n``, ``mae``, ``success`` (%), ``accuracy3`` (%), ``confusion3`` (3x3 list, rows true
+        sad/neutral/happy, columns predicted), ``rmse``, and with ``subject``: ``subjects``,
+        ``subject_mae_mean/std/min/max``, ``subject_success_mean/std``.
+    """
+    pred = np.asarray(pred, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n = int(y.size)
+    if n == 0:
+        return {"n": 0}
+    err = np.abs(pred - y)
+    hit = round_level(pred) == round_level(y)
+    tc, pc = level_class(y), level_class(pred)
+    conf = np.zeros((3, 3), dtype=np.int64)
+    np.add.at(conf, (tc, pc), 1)
+    out = {
+        "n": n,
+        "mae": float(err.mean()),
+        "rmse": float(np.sqrt(np.mean((pred - y) ** 2))),
+        "success": float(100.0 * hit.mean()),
+        "accuracy3": float(100.0 * (tc == pc).mean()),
+        "confusion3": conf.tolist(),
+    }
+    if subject is not None:
+        subject = np.asarray(subject)
+        ids = np.unique(subject)
+        smae = np.array([err[subject == s].mean() for s in ids])
+        ssucc = np.array([100.0 * hit[subject == s].mean() for s in ids])
+        out.update({
+            "subjects": int(ids.size),
+            "subject_mae_mean": float(smae.mean()), "subject_mae_std": float(smae.std()),
+            "subject_mae_min": float(smae.min()), "subject_mae_max": float(smae.max()),
+            "subject_success_mean": float(ssucc.mean()),
+            "subject_success_std": float(ssucc.std()),
+        })
+    return out

@@ -1,0 +1,266 @@
+"""Differential Evolution over the network's flat weight vector (seed 000 §3 C, Equ. 15).
+
+DE/rand/1/bin: for every target ``x_i`` three other members are drawn at random and the mutant
+``u_i = x_r3 + F (x_r1 - x_r2)`` (Equ. 15) is crossed with ``x_i`` binomially (each component from
+``u_i`` with probability CR, one random component always), and the trial replaces ``x_i`` when its
+loss is not worse (one-to-one selection, the "lowest cost vector is taken as the member for the next
+generation" of §3 C). The whole population is evaluated in one batched float32 pass
+(:func:`~._network.population_loss`).
+
+The seed's Table 2 includes a population of 3, for which rand/1 cannot draw three members distinct
+from the target: with ``NP = 3`` the difference pair ``r1, r2`` is the two other members in random
+order and the base ``r3`` is drawn from all three with replacement (it may be the target itself).
+Sweeps mark that cell.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError
+from ._network import Architecture, population_loss
+
+__all__ = ["DESettings", "DEResult", "initial_population", "run_de", "select_donors"]
+
+
+@dataclass
+class DESettings:
+    """DE settings (the ``de_*`` keys of ``[train]``).
+
+    Parameters
+    ----------
+    population : int
+        NP >= 3.
+    generations : int
+        Maximum number of generations (>= 0; 0 evaluates the initial population only).
+    F : float
+        Differential weight in (0, 2]; ignored when ``dither`` is given.
+    CR : float
+        Crossover probability in [0, 1].
+    dither : tuple of float or None
+        ``(lo, hi)``: draw F uniformly in [lo, hi) once per generation.
+    init : tuple of float
+        Half-width of the uniform initial range per layer (first hidden layer first; the last
+        value repeats for deeper layers).
+    bound : float
+        Weights are clipped to [-bound, bound] after mutation; 0 disables the box.
+    patience : int
+        Stop after this many generations without a better validation error (0: never).
+    loss : {"l1", "l2"}
+    time_budget : float
+        Stop after this many seconds (0: no limit) — for equal-wall-clock comparisons.
+    """
+
+    population: int = 50
+    generations: int = 300
+    F: float = 0.5
+    CR: float = 0.9
+    dither: tuple[float, float] | None = None
+    init: tuple[float, ...] = (0.3, 1.0)
+    bound: float = 5.0
+    patience: int = 50
+    loss: str = "l1"
+    time_budget: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.population = int(self.population)
+        self.generations = int(self.generations)
+        if self.population < 3:
+            raise ConfigError(f"de_population must be >= 3 (DE needs a target and two donors), "
+                              f"got {self.population}")
+        if self.generations < 0:
+            raise ConfigError(f"de_generations must be >= 0, got {self.generations}")
+        if not 0.0 < float(self.F) <= 2.0:
+            raise ConfigError(f"de_F must be in (0, 2], got {self.F}")
+        if not 0.0 <= float(self.CR) <= 1.0:
+            raise ConfigError(f"de_CR must be in [0, 1], got {self.CR}")
+        if self.dither is not None and len(self.dither) != 0:
+            lo, hi = (float(v) for v in self.dither)
+            if not 0.0 < lo <= hi <= 2.0:
+                raise ConfigError(f"de_dither must be [lo, hi] with 0 < lo <= hi <= 2, "
+                                  f"got {list(self.dither)}")
+            self.dither = (lo, hi)
+        else:
+            self.dither = None
+        self.init = tuple(float(v) for v in self.init)
+        if not self.init or any(v <= 0 for v in self.init):
+            raise ConfigError(f"de_init must be a non-empty list of positive half-widths, "
+                              f"got {list(self.init)}")
+        if float(self.bound) < 0:
+            raise ConfigError(f"de_bound must be >= 0 (0 = no box), got {self.bound}")
+        if self.bound and max(self.init) > self.bound:
+            raise ConfigError(f"de_init {list(self.init)} exceeds de_bound {self.bound}")
+        if int(self.patience) < 0:
+            raise ConfigError(f"de_patience must be >= 0, got {self.patience}")
+        if self.loss not in ("l1", "l2"):
+            raise ConfigError(f"loss must be 'l1' or 'l2', got {self.loss!r}")
+        if float(self.time_budget) < 0:
+            raise ConfigError(f"time budget must be >= 0 s, got {self.time_budget}")
+
+
+@dataclass
+class DEResult:
+    """Outcome of :func:`run_de`.
+
+    Attributes
+    ----------
+    weights : ndarray, shape (D,), float32
+        The returned individual: best validation error seen (best training loss without val).
+    train_curve, val_curve : ndarray, shape (G + 1,)
+        Best training loss of the population, and the validation MAE (clipped level) of that
+        best individual, per generation (entry 0: the initial population). val is NaN without val.
+    time_curve : ndarray, shape (G + 1,)
+        Seconds since the start.
+    generations : int
+        Generations run.
+    evaluations : int
+        Network evaluations (individuals x passes over the training set).
+    stopped : str
+        ``"generations"``, ``"patience"`` or ``"time"``.
+    """
+
+    weights: np.ndarray
+    train_curve: np.ndarray
+    val_curve: np.ndarray
+    time_curve: np.ndarray
+    generations: int
+    evaluations: int
+    stopped: str
+    population: np.ndarray = field(repr=False, default=None)
+    population_loss: np.ndarray = field(repr=False, default=None)
+
+
+def initial_population(arch: Architecture, settings: DESettings,
+                       rng: np.random.Generator) -> np.ndarray:
+    """``(NP, D)`` float32, uniform in ``±init[layer]`` per layer (last value repeating)."""
+    half = np.array([settings.init[min(k, len(settings.init) - 1)]
+                     for k in arch.layer_of()], dtype=np.float32)
+    u = rng.random((settings.population, arch.n_weights), dtype=np.float32)
+    return ((2.0 * u - 1.0) * half).astype(np.float32)
+
+
+def select_donors(P: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices ``r1, r2, r3`` (each ``(P,)``) for DE/rand/1, mutually distinct and distinct from
+    the target when ``P >= 4``; the ``P == 3`` rule is in the module docstring."""
+    if P >= 4:
+        # Three distinct non-target members per row: the smallest keys of a random matrix whose
+        # diagonal (the target) is excluded. (P, P) is tiny next to the network pass.
+        keys = rng.random((P, P))
+        keys[np.arange(P), np.arange(P)] = 2.0
+        r = np.argpartition(keys, 3, axis=1)[:, :3]
+        return r[:, 0], r[:, 1], r[:, 2]
+    i = np.arange(P)
+    flip = rng.random(P) < 0.5
+    r1 = (i + np.where(flip, 1, 2)) % P
+    r2 = (i + np.where(flip, 2, 1)) % P
+    r3 = rng.integers(0, P, size=P)
+    return r1, r2, r3
+
+
+def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESettings,
+           rng: np.random.Generator, *, val: tuple[np.ndarray, np.ndarray] | None = None,
+           population: np.ndarray | None = None,
+           callback: Callable[[int, float, float], None] | None = None) -> DEResult:
+    """Train the network's weights and biases by DE/rand/1/bin (Equ. 15).
+
+    Parameters
+    ----------
+    arch : Architecture
+    X1T : ndarray, shape (F + 1, n), float32
+        Training features, transposed with a row of ones (:func:`~._network.augment_T`).
+    y : ndarray, shape (n,), float32
+        Training levels.
+    settings : DESettings
+    rng : numpy.random.Generator
+        The only source of randomness: same state, same result.
+    val : (X1T_val, y_val), optional
+        Validation split for early stopping (MAE of the clipped level of the best individual).
+    population : ndarray, shape (NP, D), optional
+        Initial population (default :func:`initial_population`).
+    callback : callable, optional
+        ``callback(generation, best_train_loss, val_mae)`` after every generation.
+
+    Returns
+    -------
+    DEResult
+    """
+    s = settings
+    P, D = s.population, arch.n_weights
+    y = np.asarray(y, dtype=np.float32)
+    pop = initial_population(arch, s, rng) if population is None else \
+        np.array(population, dtype=np.float32, order="C")
+    if pop.shape != (P, D):
+        raise ConfigError(f"initial population has shape {pop.shape}, expected {(P, D)}")
+    t0 = time.perf_counter()
+    cost = population_loss(arch, pop, X1T, y, s.loss)
+    evaluations = P
+    # uint16 thresholds: binomial crossover from raw random bytes (exact to 1/65536 in CR),
+    # cheaper than drawing P*D floats every generation.
+    cr_threshold = int(round(float(s.CR) * 65536))
+    lo, hi = (-s.bound, s.bound) if s.bound else (None, None)
+    rows = np.arange(P)
+
+    def val_mae(w: np.ndarray) -> float:
+        if val is None:
+            return float("nan")
+        from ._network import population_forward
+
+        lev = population_forward(arch, w[None, :], val[0])[0]
+        np.clip(lev, 1.0, 5.0, out=lev)
+        return float(np.mean(np.abs(lev - val[1])))
+
+    best = int(np.argmin(cost))
+    train_curve = [float(cost[best])]
+    val_curve = [val_mae(pop[best])]
+    time_curve = [time.perf_counter() - t0]
+    best_val = val_curve[0]
+    best_w = pop[best].copy()
+    since_best = 0
+    stopped = "generations"
+    g = 0
+    for g in range(1, s.generations + 1):
+        F = float(s.F) if s.dither is None else float(rng.uniform(*s.dither))
+        r1, r2, r3 = select_donors(P, rng)
+        trial = pop[r1] - pop[r2]
+        trial *= np.float32(F)
+        trial += pop[r3]
+        if lo is not None:
+            np.clip(trial, lo, hi, out=trial)
+        keep = np.frombuffer(rng.bytes(2 * P * D), dtype=np.uint16).reshape(P, D) >= cr_threshold
+        keep[rows, rng.integers(0, D, size=P)] = False  # j_rand: one component always mutates
+        np.copyto(trial, pop, where=keep)
+        trial_cost = population_loss(arch, trial, X1T, y, s.loss)
+        evaluations += P
+        better = trial_cost <= cost
+        pop[better] = trial[better]
+        cost[better] = trial_cost[better]
+        best = int(np.argmin(cost))
+        v = val_mae(pop[best]) if val is not None else float("nan")
+        train_curve.append(float(cost[best]))
+        val_curve.append(v)
+        time_curve.append(time.perf_counter() - t0)
+        if callback is not None:
+            callback(g, train_curve[-1], v)
+        if val is not None:
+            if v < best_val:
+                best_val, best_w, since_best = v, pop[best].copy(), 0
+            else:
+                since_best += 1
+                if s.patience and since_best >= s.patience:
+                    stopped = "patience"
+                    break
+        if s.time_budget and time_curve[-1] >= s.time_budget:
+            stopped = "time"
+            break
+    else:
+        g = s.generations
+    if val is None:
+        best_w = pop[int(np.argmin(cost))].copy()
+    return DEResult(weights=best_w, train_curve=np.asarray(train_curve),
+                    val_curve=np.asarray(val_curve), time_curve=np.asarray(time_curve),
+                    generations=g, evaluations=evaluations, stopped=stopped,
+                    population=pop, population_loss=cost)

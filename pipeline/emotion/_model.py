@@ -1,0 +1,308 @@
+"""The trained emotion model, its artefact ``model.h5`` (schema ``emoreact.model`` v1), and training.
+
+:func:`train_emotion` runs one method (``de``, ``backprop`` or ``hybrid``) on
+:class:`~._data.FeatureSplits` and returns an :class:`EmotionModel` with its training curve and
+held-out metrics; :func:`save_emotion_model` / :func:`load_emotion_model` store and read it.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..artefacts import read_artefact, write_artefact
+from ..errors import ArtefactError, ConfigError, InputError
+from ._backprop import BPSettings, run_backprop
+from ._data import FeatureSplits, Standardiser, evaluate
+from ._de import DESettings, run_de
+from ._network import LEVEL_HALF, LEVEL_MID, Architecture, augment_T, forward
+
+__all__ = [
+    "METHODS",
+    "MODEL_SCHEMA",
+    "EmotionModel",
+    "TrainSettings",
+    "load_emotion_model",
+    "save_emotion_model",
+    "settings_from_config",
+    "train_emotion",
+]
+
+MODEL_SCHEMA = "emoreact.model"
+METHODS = ("de", "backprop", "hybrid")
+
+
+@dataclass
+class TrainSettings:
+    """Everything :func:`train_emotion` needs besides data: method, network shape, both trainers."""
+
+    method: str
+    hidden: tuple[int, ...]
+    activation: str
+    de: DESettings
+    bp: BPSettings
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+
+
+def settings_from_config(cfg: Mapping[str, Any], method: str | None = None) -> TrainSettings:
+    """:class:`TrainSettings` from the ``[train]`` config section (see ``configs/default.toml``)."""
+    try:
+        layers = int(cfg["layers"])
+        units = cfg["units"]
+        hidden = tuple(int(u) for u in units) if isinstance(units, (list, tuple)) \
+            else (int(units),) * layers
+        if len(hidden) != layers:
+            raise ConfigError(f"[train] units lists {len(hidden)} layers but layers = {layers}")
+        if not 1 <= layers <= 4:
+            raise ConfigError(f"[train] layers must be 1..4, got {layers}")
+        de = DESettings(population=cfg["de_population"], generations=cfg["de_generations"],
+                        F=cfg["de_F"], CR=cfg["de_CR"], dither=tuple(cfg["de_dither"]) or None,
+                        init=tuple(cfg["de_init"]), bound=cfg["de_bound"],
+                        patience=cfg["de_patience"], loss=cfg["de_loss"],
+                        time_budget=cfg.get("time_budget", 0.0))
+        bp = BPSettings(optimizer=cfg["bp_optimizer"], lr=cfg["bp_lr"],
+                        momentum=cfg["bp_momentum"], batch=cfg["bp_batch"],
+                        epochs=cfg["bp_epochs"], patience=cfg["bp_patience"], loss=cfg["bp_loss"],
+                        time_budget=cfg.get("time_budget", 0.0))
+    except KeyError as exc:
+        raise ConfigError(f"[train] config has no key {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"[train] config has a value of the wrong type ({exc})") from None
+    return TrainSettings(method=method or cfg["method"], hidden=hidden,
+                         activation=cfg["activation"], de=de, bp=bp)
+
+
+@dataclass
+class EmotionModel:
+    """A trained emotion-level network with its input normalisation and expected feature layout.
+
+    Attributes
+    ----------
+    arch : Architecture
+    weights : ndarray, shape (D,), float32
+        Flat weights (layout in :mod:`._network`).
+    x_mean, x_std : ndarray, shape (F,)
+        Training-split standardisation.
+    feature_names : list of str, length F
+    method : str
+    metrics : dict
+        ``{"train": ..., "val": ..., "test": ...}`` from :func:`~._data.evaluate`, plus timings.
+    curve : dict of str to ndarray
+        ``train``, ``val``, ``time_s`` and ``phase`` (0 DE generation, 1 backprop epoch) per step.
+    test : dict of str to ndarray
+        Held-out ``pred``, ``level``, ``subject``, ``row``.
+    """
+
+    arch: Architecture
+    weights: np.ndarray
+    x_mean: np.ndarray
+    x_std: np.ndarray
+    feature_names: list
+    method: str = "de"
+    metrics: dict = field(default_factory=dict)
+    curve: dict = field(default_factory=dict)
+    test: dict = field(default_factory=dict)
+
+    def check_layout(self, feature_names: Sequence[str]) -> None:
+        """InputError unless ``feature_names`` is exactly the layout the model was trained on."""
+        got = [str(s) for s in feature_names]
+        if got == list(self.feature_names):
+            return
+        if len(got) != len(self.feature_names):
+            raise InputError(f"features have {len(got)} columns, the emotion model expects "
+                             f"{len(self.feature_names)} ({self._layout_hint()})")
+        k = next(i for i, (a, b) in enumerate(zip(got, self.feature_names)) if a != b)
+        raise InputError(f"feature layout differs from the emotion model's: column {k} is "
+                         f"{got[k]!r}, the model expects {self.feature_names[k]!r}")
+
+    def _layout_hint(self) -> str:
+        names = list(self.feature_names)
+        return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+
+    def predict(self, features: np.ndarray, feature_names: Sequence[str] | None = None
+                ) -> np.ndarray:
+        """Emotion levels in [1, 5].
+
+        Parameters
+        ----------
+        features : ndarray, shape (n, F) or (F,)
+            Raw (not standardised) features in the model's layout.
+        feature_names : sequence of str, optional
+            When given, checked against :attr:`feature_names` (:meth:`check_layout`).
+
+        Returns
+        -------
+        ndarray, shape (n,), float32
+            NaN for rows with a non-finite feature (e.g. frames with no face).
+
+        Raises
+        ------
+        InputError
+            Another feature layout (names or number of columns differ).
+        """
+        if feature_names is not None:
+            self.check_layout(feature_names)
+        X = np.asarray(features, dtype=np.float64)
+        if X.ndim == 1:
+            X = X[None, :]
+        if X.ndim != 2 or X.shape[1] != len(self.feature_names):
+            raise InputError(f"features have shape {np.asarray(features).shape}, the emotion "
+                             f"model expects (n, {len(self.feature_names)}) "
+                             f"({self._layout_hint()})")
+        ok = np.all(np.isfinite(X), axis=1)
+        out = np.full(X.shape[0], np.nan, dtype=np.float32)
+        if ok.any():
+            Z = ((X[ok] - self.x_mean) / self.x_std).astype(np.float32)
+            out[ok] = forward(self.arch, self.weights, Z, clip=True)
+        return out
+
+
+def _split_arrays(std: Standardiser, splits: FeatureSplits, name: str):
+    return std(splits.X[name]), splits.y[name]
+
+
+def train_emotion(splits: FeatureSplits, settings: TrainSettings, rng: np.random.Generator,
+                  callback: Callable[[str, int, float, float], None] | None = None
+                  ) -> EmotionModel:
+    """Train the emotion network by DE (Equ. 15), backprop, or DE then backprop (``hybrid``).
+
+    Parameters
+    ----------
+    splits : FeatureSplits
+        The validation split drives early stopping (none when it is empty); metrics on the test
+        split are the held-out ones (subject-disjoint by construction of ``dataset.h5``).
+    settings : TrainSettings
+    rng : numpy.random.Generator
+    callback : callable, optional
+        ``callback(phase, step, train_loss, val_mae)``, phase ``"de"`` or ``"backprop"``.
+
+    Returns
+    -------
+    EmotionModel
+    """
+    s = settings
+    arch = Architecture(n_inputs=len(splits.feature_names), hidden=s.hidden,
+                        activation=s.activation)
+    if s.method in ("backprop", "hybrid") and arch.activation == "threshold":
+        raise ConfigError(f"--method {s.method} needs a differentiable activation (tanh or "
+                          f"sigmoid); 'threshold' can only be trained by DE")
+    std = Standardiser.fit(splits.X["train"])
+    Xtr, ytr = _split_arrays(std, splits, "train")
+    has_val = splits.n("val") > 0
+    Xva, yva = _split_arrays(std, splits, "val")
+    t0 = time.perf_counter()
+    curves: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
+    info: dict[str, Any] = {}
+    w = None
+    if s.method in ("de", "hybrid"):
+        cb = None if callback is None else (lambda g, a, b: callback("de", g, a, b))
+        res = run_de(arch, augment_T(Xtr), ytr, s.de, rng,
+                     val=(augment_T(Xva), yva) if has_val else None, callback=cb)
+        w = res.weights
+        curves.append((res.train_curve, res.val_curve, res.time_curve, 0))
+        info.update(de_generations=res.generations, de_evaluations=res.evaluations,
+                    de_stopped=res.stopped)
+    if s.method in ("backprop", "hybrid"):
+        cb = None if callback is None else (lambda e, a, b: callback("backprop", e, a, b))
+        t_bp = time.perf_counter() - t0
+        res = run_backprop(arch, Xtr, ytr, s.bp, rng, val=(Xva, yva) if has_val else None,
+                           w0=w, callback=cb)
+        w = res.weights
+        curves.append((res.train_curve, res.val_curve, res.time_curve + t_bp, 1))
+        info.update(bp_epochs=res.epochs, bp_stopped=res.stopped)
+    info["train_seconds"] = time.perf_counter() - t0
+    curve = {
+        "train": np.concatenate([c[0] for c in curves]).astype(np.float64),
+        "val": np.concatenate([c[1] for c in curves]).astype(np.float64),
+        "time_s": np.concatenate([c[2] for c in curves]).astype(np.float64),
+        "phase": np.concatenate([np.full(c[0].size, c[3], np.int8) for c in curves]),
+    }
+    model = EmotionModel(arch=arch, weights=np.asarray(w, dtype=np.float32), x_mean=std.mean,
+                         x_std=std.std, feature_names=list(splits.feature_names),
+                         method=s.method, curve=curve)
+    metrics: dict[str, Any] = {"info": info}
+    for name in ("train", "val", "test"):
+        if splits.n(name):
+            pred = model.predict(splits.X[name])
+            metrics[name] = evaluate(pred, splits.y[name], splits.subject[name])
+            if name == "test":
+                model.test = {"pred": pred, "level": splits.y[name],
+                              "subject": splits.subject[name], "row": splits.row[name]}
+        else:
+            metrics[name] = {"n": 0}
+    model.metrics = metrics
+    return model
+
+
+def save_emotion_model(path: str | os.PathLike, model: EmotionModel, *, config: Any = None,
+                       seed: int | None = None, inputs=()) -> os.PathLike:
+    """Write ``model.h5`` (schema ``emoreact.model`` v1) atomically.
+
+    Arrays: ``layers/<k>`` ``(n_out, n_in + 1)`` float32 (last column bias), ``x_mean``/``x_std``
+    ``(F,)``, ``curve/{train,val,time_s,phase}``, ``test/{pred,level,subject,row}``,
+    ``confusion3`` (3, 3). Root attributes: ``feature_names``, ``architecture``, ``method``,
+    ``metrics``, ``level_map`` (``[3, 2]``: level = 3 + 2 z).
+    """
+    arrays: dict[str, Any] = {f"layers/{k}": m.astype(np.float32)
+                              for k, m in enumerate(model.arch.unpack(model.weights))}
+    arrays["x_mean"] = np.asarray(model.x_mean, dtype=np.float64)
+    arrays["x_std"] = np.asarray(model.x_std, dtype=np.float64)
+    for key, val in model.curve.items():
+        arrays[f"curve/{key}"] = val
+    for key, val in model.test.items():
+        arrays[f"test/{key}"] = val
+    conf = model.metrics.get("test", {}).get("confusion3")
+    if conf is not None:
+        arrays["confusion3"] = np.asarray(conf, dtype=np.int64)
+    return write_artefact(
+        path, MODEL_SCHEMA, arrays,
+        attrs={"feature_names": list(model.feature_names), "architecture": model.arch.to_dict(),
+               "method": model.method, "metrics": model.metrics,
+               "level_map": [LEVEL_MID, LEVEL_HALF]},
+        units={"test/pred": "level 1..5", "test/level": "level 1..5", "curve/time_s": "s"},
+        array_attrs={"confusion3": {"rows": "true sad/neutral/happy",
+                                    "cols": "predicted sad/neutral/happy"}},
+        config=config, seed=seed, inputs=inputs)
+
+
+def load_emotion_model(path: str | os.PathLike) -> EmotionModel:
+    """Read ``model.h5``; its :meth:`EmotionModel.predict` refuses another feature layout.
+
+    Raises
+    ------
+    ArtefactError
+        Missing file, wrong schema/version, or inconsistent contents.
+    """
+    art = read_artefact(path, MODEL_SCHEMA, 1)
+    try:
+        a = art.attrs["architecture"]
+        arch = Architecture(n_inputs=int(a["n_inputs"]), hidden=tuple(a["hidden"]),
+                            activation=str(a["activation"]))
+        names = art.attrs["feature_names"]
+        names = [names] if isinstance(names, str) else [str(s) for s in names]
+        mats = [art[f"layers/{k}"] for k in range(len(arch.blocks))]
+        level_map = [float(v) for v in art.attrs.get("level_map", [LEVEL_MID, LEVEL_HALF])]
+    except (KeyError, TypeError, ConfigError) as exc:
+        raise ArtefactError(f"{path}: damaged emotion model ({exc})") from None
+    if level_map != [LEVEL_MID, LEVEL_HALF]:
+        raise ArtefactError(f"{path}: level map {level_map} is not the supported {[3.0, 2.0]}")
+    if len(names) != arch.n_inputs:
+        raise ArtefactError(f"{path}: {len(names)} feature names for {arch.n_inputs} inputs")
+    for m, (_, _, o, i) in zip(mats, arch.blocks):
+        if m.shape != (o, i + 1):
+            raise ArtefactError(f"{path}: layer of shape {m.shape}, architecture needs "
+                                f"{(o, i + 1)}")
+    curve = {k.split("/", 1)[1]: v for k, v in art.arrays.items() if k.startswith("curve/")}
+    test = {k.split("/", 1)[1]: v for k, v in art.arrays.items() if k.startswith("test/")}
+    return EmotionModel(arch=arch, weights=np.concatenate([m.ravel() for m in mats]).astype(
+        np.float32), x_mean=art["x_mean"], x_std=art["x_std"], feature_names=names,
+        method=str(art.attrs.get("method", "")), metrics=art.attrs.get("metrics", {}),
+        curve=curve, test=test)

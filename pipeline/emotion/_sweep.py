@@ -1,0 +1,278 @@
+"""Reproductions of seed 000's Table 1 (backprop), Table 2 (neural evolution) and Fig. 19, and an
+equal-wall-clock comparison of the trainers.
+
+Each cell is trained with several seeds on the same split; independent (cell, seed) runs go to a
+small pool of worker processes (``spawn``, single-threaded BLAS each: the second core is used for
+seeds, not for BLAS threads). Seeds are derived from the caller's Generator, so a sweep is
+reproducible; wall-clock times are not.
+
+Table 2's header in the seed reads "Learning rate η" for its second column, but the text says the
+varied parameters are population and *generations* (2, 20, 200): we read the column as generations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable, Mapping
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from ._data import FeatureSplits
+from ._model import TrainSettings, settings_from_config, train_emotion
+
+__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "SWEEPS", "build_cells", "run_cells", "summarise",
+           "plot_convergence",
+           "markdown_table", "csv_table"]
+
+SWEEPS = ("table1", "table2", "compare")
+
+#: Seed 000, Table 1: (hidden layers, η) -> Success (%).
+PAPER_TABLE1 = {
+    (1, 0.1): 56.25, (1, 0.2): 55.289, (1, 0.3): 55.192, (1, 0.4): 58.173,
+    (2, 0.1): 61.058, (2, 0.2): 60.576, (2, 0.3): 62.981, (2, 0.4): 59.135,
+    (3, 0.1): 55.769, (3, 0.2): 57.212, (3, 0.3): 56.730, (3, 0.4): 55.769,
+    (4, 0.1): 58.173, (4, 0.2): 58.653, (4, 0.3): 67.788, (4, 0.4): 66.346,
+}
+#: Seed 000, Table 2: (population, generations) -> Success (%).
+PAPER_TABLE2 = {
+    (3, 2): 75.4807, (3, 20): 75.4807, (3, 200): 75.4807,
+    (10, 2): 72.1153, (10, 20): 75.2403, (10, 200): 75.2403,
+    (20, 2): 75.4807, (20, 20): 73.557, (20, 200): 75.7807,
+    (50, 2): 72.1153, (50, 20): 72.1153, (50, 200): 76.9230,
+    (100, 2): 73.557, (100, 20): 70.1923, (100, 200): 70.432,
+}
+
+
+def _with(settings: TrainSettings, *, method: str | None = None, hidden=None, de: dict | None = None,
+          bp: dict | None = None) -> TrainSettings:
+    return dataclasses.replace(
+        settings, method=method or settings.method,
+        hidden=settings.hidden if hidden is None else tuple(hidden),
+        de=dataclasses.replace(settings.de, **(de or {})),
+        bp=dataclasses.replace(settings.bp, **(bp or {})))
+
+
+def build_cells(sweep: str, cfg: Mapping[str, Any], *, equal_time: dict | None = None
+                ) -> list[dict]:
+    """The cells of a sweep: ``{"key": tuple, "label": str, "settings": TrainSettings, ...}``.
+
+    ``table1``: hidden layers 1–4 x η 0.1–0.4, backprop with the ``table1_*`` keys (the seed's
+    plain gradient descent on its norm-1 error), ``units`` per layer.
+    ``table2``: DE with NP 3, 10, 20, 50, 100 x generations 2, 20, 200; every other DE key from
+    ``[train]`` (early stopping off so that each cell runs its generations).
+    ``compare``: each method at its default settings; with ``equal_time = {"bp": s, "de": s}`` also
+    DE limited to the backprop's median time and backprop (no early stop) to DE's.
+    """
+    base = settings_from_config(cfg)
+    units = int(base.hidden[0])
+    cells: list[dict] = []
+    if sweep == "table1":
+        for layers in (1, 2, 3, 4):
+            for lr in (0.1, 0.2, 0.3, 0.4):
+                s = _with(base, method="backprop", hidden=(units,) * layers,
+                          bp={"optimizer": cfg["table1_optimizer"], "lr": lr,
+                              "momentum": float(cfg["table1_momentum"]),
+                              "batch": int(cfg["table1_batch"]),
+                              "epochs": int(cfg["table1_epochs"]), "loss": cfg["table1_loss"]})
+                cells.append({"key": (layers, lr), "label": f"{layers} layers, η {lr}",
+                              "settings": s, "paper": PAPER_TABLE1[(layers, lr)], "mark": ""})
+    elif sweep == "table2":
+        for pop in (3, 10, 20, 50, 100):
+            for gens in (2, 20, 200):
+                s = _with(base, method="de",
+                          de={"population": pop, "generations": gens, "patience": 0})
+                cells.append({"key": (pop, gens), "label": f"NP {pop}, {gens} generations",
+                              "settings": s, "paper": PAPER_TABLE2[(pop, gens)],
+                              "mark": "†" if pop < 4 else ""})
+    elif sweep == "compare":
+        for method in ("de", "backprop", "hybrid"):
+            cells.append({"key": (method, "default"), "label": f"{method} (defaults)",
+                          "settings": _with(base, method=method), "paper": None, "mark": ""})
+        if equal_time:
+            cells.append({"key": ("de", "bp-time"),
+                          "label": f"de in backprop's time ({equal_time['bp']:.2f} s)",
+                          "settings": _with(base, method="de", de={
+                              "generations": 10**7, "patience": 0,
+                              "time_budget": float(equal_time["bp"])}),
+                          "paper": None, "mark": ""})
+            cells.append({"key": ("backprop", "de-time"),
+                          "label": f"backprop in DE's time ({equal_time['de']:.2f} s)",
+                          "settings": _with(base, method="backprop", bp={
+                              "epochs": 10**7, "patience": 0,
+                              "time_budget": float(equal_time["de"])}),
+                          "paper": None, "mark": ""})
+    else:
+        raise ConfigError(f"--sweep must be one of {', '.join(SWEEPS)}, got {sweep!r}")
+    return cells
+
+
+_SPLITS: FeatureSplits | None = None
+
+
+def _init_worker(splits: FeatureSplits) -> None:
+    global _SPLITS
+    _SPLITS = splits
+
+
+def _run_one(task: tuple[int, int, TrainSettings, int]) -> dict:
+    cell, rep, settings, seed = task
+    model = train_emotion(_SPLITS, settings, np.random.default_rng(seed))
+    test = model.metrics["test"]
+    return {"cell": cell, "rep": rep, "seed": seed, "mae": test.get("mae", np.nan),
+            "success": test.get("success", np.nan), "accuracy3": test.get("accuracy3", np.nan),
+            "val_mae": model.metrics["val"].get("mae", np.nan),
+            "seconds": model.metrics["info"]["train_seconds"],
+            "steps": int(model.curve["train"].size - 1),
+            "curve_train": model.curve["train"], "curve_val": model.curve["val"]}
+
+
+def run_cells(splits: FeatureSplits, cells: list[dict], n_seeds: int, rng: np.random.Generator,
+              *, workers: int = 2,
+              progress: Callable[[Any, int], Any] | None = None) -> list[dict]:
+    """Train every cell with ``n_seeds`` seeds; returns one result dict per run, in task order.
+
+    Parameters
+    ----------
+    splits : FeatureSplits
+    cells : list of dict
+        From :func:`build_cells`.
+    n_seeds : int
+        >= 1. The same seeds are used for every cell (paired comparison).
+    rng : numpy.random.Generator
+        Draws the run seeds.
+    workers : int
+        Worker processes; 1 runs in this process.
+    progress : callable, optional
+        ``progress(iterable, total)`` wrapping the completion loop (e.g. a tqdm bar).
+    """
+    if n_seeds < 1:
+        raise ConfigError(f"sweep needs at least one seed per cell, got {n_seeds}")
+    if workers < 1:
+        raise ConfigError(f"sweep_workers must be >= 1, got {workers}")
+    seeds = [int(s) for s in rng.integers(0, 2**62, size=n_seeds)]
+    tasks = [(c, r, cell["settings"], seeds[r]) for c, cell in enumerate(cells)
+             for r in range(n_seeds)]
+    # Longest first, so the pool is not left waiting on one big cell at the end.
+    cost = [_task_cost(t[2]) for t in tasks]
+    order = sorted(range(len(tasks)), key=lambda i: -cost[i])
+    results: list[dict | None] = [None] * len(tasks)
+    wrap = progress or (lambda it, total: it)
+    if workers == 1:
+        _init_worker(splits)
+        for i in wrap(order, len(tasks)):
+            results[i] = _run_one(tasks[i])
+        return results  # type: ignore[return-value]
+    # Spawned workers import numpy afresh: single-threaded BLAS must be set before that import.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                             initializer=_init_worker, initargs=(splits,)) as pool:
+        futures = {pool.submit(_run_one, tasks[i]): i for i in order}
+        for fut in wrap(as_completed(futures), len(tasks)):
+            results[futures[fut]] = fut.result()
+    return results  # type: ignore[return-value]
+
+
+def _task_cost(s: TrainSettings) -> float:
+    if s.method == "backprop":
+        return s.bp.epochs * 0.5 * len(s.hidden) + (1e6 if s.bp.time_budget else 0)
+    return s.de.population * min(s.de.generations, 10**5) + (1e6 if s.de.time_budget else 0)
+
+
+def summarise(cells: list[dict], results: list[dict]) -> list[dict]:
+    """Per cell: mean and std over seeds of test success, MAE, 3-class accuracy, seconds."""
+    rows = []
+    for c, cell in enumerate(cells):
+        rs = [r for r in results if r["cell"] == c]
+        row = {"key": cell["key"], "label": cell["label"], "paper": cell["paper"],
+               "mark": cell["mark"], "n_seeds": len(rs)}
+        for m in ("success", "mae", "accuracy3", "val_mae", "seconds", "steps"):
+            v = np.array([r[m] for r in rs], dtype=np.float64)
+            row[f"{m}_mean"] = float(np.mean(v))
+            row[f"{m}_std"] = float(np.std(v, ddof=1)) if v.size > 1 else 0.0
+        rows.append(row)
+    return rows
+
+
+def _key_columns(sweep: str) -> list[str]:
+    return {"table1": ["layers", "eta"], "table2": ["population", "generations"],
+            "compare": ["method", "setting"]}[sweep]
+
+
+def csv_table(sweep: str, rows: list[dict]) -> str:
+    """CSV text: key columns, the paper's success (%), and our means and stds."""
+    cols = ["success_mean", "success_std", "mae_mean", "mae_std", "accuracy3_mean",
+            "accuracy3_std", "val_mae_mean", "seconds_mean", "steps_mean", "n_seeds"]
+    lines = [",".join(_key_columns(sweep) + ["paper_success"] + cols + ["note"])]
+    for r in rows:
+        key = [str(k) for k in r["key"]]
+        paper = "" if r["paper"] is None else f"{r['paper']:.3f}"
+        vals = [f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in cols]
+        note = "NP<4: r1,r2 = the two others, base drawn with replacement" if r["mark"] else ""
+        lines.append(",".join(key + [paper] + vals + [note]))
+    return "\n".join(lines) + "\n"
+
+
+def markdown_table(sweep: str, rows: list[dict]) -> str:
+    """Markdown: each cell mean ± std over seeds beside the paper's number."""
+    k1, k2 = _key_columns(sweep)
+    head = f"| {k1} | {k2} | paper Success (%) | Success (%) | MAE | 3-class acc (%) | s / run |"
+    lines = [head, "|" + "---|" * 7]
+    for r in rows:
+        paper = "" if r["paper"] is None else f"{r['paper']:.2f}"
+        a, b = r["key"]
+        lines.append(
+            f"| {a}{r['mark']} | {b} | {paper} | {r['success_mean']:.1f} ± {r['success_std']:.1f}"
+            f" | {r['mae_mean']:.3f} ± {r['mae_std']:.3f} | {r['accuracy3_mean']:.1f} ± "
+            f"{r['accuracy3_std']:.1f} | {r['seconds_mean']:.2f} |")
+    n = rows[0]["n_seeds"] if rows else 0
+    lines.append("")
+    lines.append(f"Mean ± std over {n} seeds on the same subject-disjoint split; Success = rounded "
+                 f"prediction equals rounded label (held-out test subjects).")
+    if any(r["mark"] for r in rows):
+        lines.append("† NP = 3 < 4: DE/rand/1 cannot draw three donors distinct from the target; "
+                     "r1, r2 are the two other members, the base r3 is drawn with replacement.")
+    return "\n".join(lines) + "\n"
+
+
+def plot_convergence(cells: list[dict], results: list[dict], path: str | os.PathLike,
+                     generations: int = 200) -> None:
+    """Seed Fig. 19: DE error against generations (median over seeds, log-scaled generations).
+
+    One line per population among the ``table2`` cells with ``generations`` generations: the
+    best training L1 error of the population (solid) and the validation MAE of that individual
+    (dashed).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    k = 0
+    for c, cell in enumerate(cells):
+        if cell["settings"].method != "de" or cell["settings"].de.generations != generations:
+            continue
+        rs = [r for r in results if r["cell"] == c]
+        tr = np.median(np.stack([r["curve_train"] for r in rs]), axis=0)
+        va = np.median(np.stack([r["curve_val"] for r in rs]), axis=0)
+        g = np.arange(tr.size) + 1
+        col = colours[k % len(colours)]
+        k += 1
+        ax.plot(g, tr, color=col, label=f"NP {cell['settings'].de.population}{cell['mark']}")
+        ax.plot(g, va, color=col, ls="--", lw=0.9)
+    ax.set_xscale("log")
+    ax.set_xlabel("generation + 1")
+    ax.set_ylabel("L1 error (levels)")
+    ax.set_title("DE convergence (seed Fig. 19): train solid, validation dashed")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,304 @@
+"""Tests of the emotion network and its trainers (issue 4): gradients, DE, determinism, errors, CLI.
+
+Data: the documented random teacher of :mod:`emoreact.pipeline.emotion._synthetic` written as a
+``features.h5`` through the artefact store, so no other stage is needed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from emoreact.cli.main import cli
+from emoreact.pipeline.artefacts import read_artefact, write_artefact
+from emoreact.pipeline.config import load_config
+from emoreact.pipeline.emotion import (
+    Architecture,
+    BPSettings,
+    DESettings,
+    augment_T,
+    evaluate,
+    forward,
+    load_emotion_model,
+    load_features,
+    loss_and_grad,
+    population_forward,
+    population_loss,
+    run_backprop,
+    run_de,
+    save_emotion_model,
+    select_donors,
+    settings_from_config,
+    splits_from_arrays,
+    teacher_features,
+    train_emotion,
+)
+from emoreact.pipeline.emotion._sweep import build_cells, markdown_table, run_cells, summarise
+from emoreact.pipeline.errors import ArtefactError, ConfigError, InputError
+
+
+def _write_features(path, n=360, F=12, seed=1, **edit):
+    d = teacher_features(n, F, np.random.default_rng(seed), n_subjects=15)
+    names = d.pop("feature_names")
+    d.update(edit)
+    write_artefact(path, "emoreact.features", d, attrs={"feature_names": names})
+    return path
+
+
+def _splits(n=360, F=12, seed=1):
+    d = teacher_features(n, F, np.random.default_rng(seed), n_subjects=15)
+    return splits_from_arrays(d["features"], d["level"], d["subject"], d["split"],
+                              d["detected"], d["converged"], d["feature_names"])
+
+
+def _fast_cfg(**over):
+    cfg = load_config()["train"]
+    cfg.update(de_generations=150, de_population=20, de_patience=0, bp_epochs=60,
+               bp_patience=0, units=8)
+    cfg.update(over)
+    return cfg
+
+
+# ------------------------------------------------------------------------------------ network
+
+
+@pytest.mark.parametrize("activation", ["tanh", "sigmoid"])
+@pytest.mark.parametrize("loss", ["l1", "l2"])
+def test_gradient_matches_finite_differences(activation, loss):
+    rng = np.random.default_rng(3)
+    arch = Architecture(5, (4, 3), activation)
+    w = rng.normal(0, 0.7, arch.n_weights)
+    X = rng.standard_normal((30, 5))
+    y = rng.uniform(1, 5, 30)
+    _, g = loss_and_grad(arch, w, X, y, loss)
+    eps = 1e-6
+    num = np.empty_like(w)
+    for j in range(w.size):
+        e = np.zeros_like(w)
+        e[j] = eps
+        num[j] = (loss_and_grad(arch, w + e, X, y, loss)[0]
+                  - loss_and_grad(arch, w - e, X, y, loss)[0]) / (2 * eps)
+    np.testing.assert_allclose(g, num, rtol=1e-4, atol=1e-7)
+
+
+@pytest.mark.parametrize("hidden,activation", [((6,), "tanh"), ((5, 4), "sigmoid"),
+                                               ((4, 3, 2), "threshold")])
+def test_population_pass_equals_single_network_pass(hidden, activation):
+    rng = np.random.default_rng(4)
+    arch = Architecture(7, hidden, activation)
+    pop = rng.normal(0, 0.5, (9, arch.n_weights)).astype(np.float32)
+    X = rng.standard_normal((25, 7)).astype(np.float32)
+    y = rng.uniform(1, 5, 25).astype(np.float32)
+    batched = population_forward(arch, pop, augment_T(X))
+    single = np.stack([forward(arch, p, X, clip=False) for p in pop])
+    np.testing.assert_allclose(batched, single, rtol=1e-5, atol=1e-5)
+    loss = population_loss(arch, pop, augment_T(X), y, "l1")
+    np.testing.assert_allclose(loss, np.abs(single - y).mean(axis=1), rtol=1e-5)
+    assert np.all((forward(arch, pop[0], X) >= 1) & (forward(arch, pop[0], X) <= 5))
+
+
+def test_architecture_rejects_impossible_shapes():
+    with pytest.raises(ConfigError, match="1..4"):
+        Architecture(3, (2, 2, 2, 2, 2))
+    with pytest.raises(ConfigError, match="activation"):
+        Architecture(3, (2,), "relu6")
+    with pytest.raises(ConfigError, match="gradient"):
+        loss_and_grad(Architecture(3, (2,), "threshold"), np.zeros(11), np.zeros((2, 3)),
+                      np.ones(2))
+
+
+# ----------------------------------------------------------------------------------------- DE
+
+
+def test_donors_are_distinct_and_np3_rule():
+    rng = np.random.default_rng(0)
+    for P in (4, 7, 50):
+        r1, r2, r3 = select_donors(P, rng)
+        i = np.arange(P)
+        assert np.all((r1 != i) & (r2 != i) & (r3 != i) & (r1 != r2) & (r1 != r3) & (r2 != r3))
+    r1, r2, r3 = select_donors(3, rng)
+    assert np.all((r1 != np.arange(3)) & (r2 != np.arange(3)) & (r1 != r2))
+    with pytest.raises(ConfigError, match=">= 3"):
+        DESettings(population=2)
+
+
+def test_de_finds_a_network_that_represents_the_target_exactly():
+    # The target is a network of the same architecture: the global optimum has loss 0, reached
+    # (up to the tanh sign/permutation symmetries) from any seed with a big enough population.
+    rng = np.random.default_rng(5)
+    arch = Architecture(3, (2,), "tanh")
+    w_true = np.array([0.8, -0.5, 0.3, 0.1, -0.4, 0.6, 0.7, -0.2, 0.6, -0.5, 0.1])
+    X = rng.standard_normal((150, 3)).astype(np.float32)
+    y = forward(arch, w_true, X, clip=False).astype(np.float32)
+    s = DESettings(population=60, generations=1500, F=0.5, CR=0.9, init=(1.0,), bound=3.0,
+                   patience=0, loss="l2")
+    for seed in (0, 4):
+        res = run_de(arch, augment_T(X), y, s, np.random.default_rng(seed))
+        assert res.train_curve[-1] < 1e-8 * res.train_curve[0]
+        assert np.all(np.diff(res.train_curve) <= 0)  # one-to-one selection keeps the best
+        X_new = rng.standard_normal((50, 3))
+        np.testing.assert_allclose(forward(arch, res.weights.astype(np.float64), X_new,
+                                           clip=False),
+                                   forward(arch, w_true, X_new, clip=False), atol=1e-3)
+
+
+def test_de_dithering_and_bounds_and_time_budget():
+    sp = _splits()
+    arch = Architecture(12, (4,), "tanh")
+    X1T = augment_T(sp.X["train"])
+    s = DESettings(population=10, generations=30, dither=(0.4, 0.9), bound=0.5, init=(0.3,),
+                   patience=0)
+    res = run_de(arch, X1T, sp.y["train"], s, np.random.default_rng(2))
+    assert res.generations == 30 and res.evaluations == 310
+    assert np.abs(res.population).max() <= 0.5
+    s2 = dataclasses.replace(s, generations=10**6, time_budget=0.05)
+    assert run_de(arch, X1T, sp.y["train"], s2, np.random.default_rng(2)).stopped == "time"
+
+
+# -------------------------------------------------------------------------------- end to end
+
+
+def test_training_is_deterministic_and_learns():
+    sp = _splits()
+    for method in ("de", "backprop", "hybrid"):
+        s = settings_from_config(_fast_cfg(), method)
+        a = train_emotion(sp, s, np.random.default_rng(7))
+        b = train_emotion(sp, s, np.random.default_rng(7))
+        np.testing.assert_array_equal(a.weights, b.weights)
+        np.testing.assert_array_equal(a.curve["train"], b.curve["train"])
+        c = train_emotion(sp, s, np.random.default_rng(8))
+        assert not np.array_equal(a.weights, c.weights)
+        # Better than predicting the training mean for every held-out face.
+        base = np.abs(sp.y["test"] - sp.y["train"].mean()).mean()
+        assert a.metrics["test"]["mae"] < 0.8 * base, method
+        assert a.curve["phase"].max() == (0 if method == "de" else 1)
+
+
+def test_sgd_full_batch_and_minibatch_reduce_the_loss():
+    sp = _splits()
+    arch = Architecture(12, (6,), "tanh")
+    for batch in (0, 16):
+        s = BPSettings(optimizer="sgd", lr=0.1, momentum=0.3, batch=batch, epochs=40, patience=0,
+                       loss="l1")
+        res = run_backprop(arch, sp.X["train"], sp.y["train"], s, np.random.default_rng(0))
+        assert res.train_curve[-1] < 0.7 * res.train_curve[0]
+
+
+def test_metrics_definitions():
+    y = np.array([1.0, 2.4, 2.5, 3.5, 3.6, 5.0])
+    pred = np.array([1.4, 2.6, 2.4, 3.5, 4.6, 4.5])
+    m = evaluate(pred, y, subject=np.array([0, 0, 0, 1, 1, 1]))
+    # rounded half up: y -> 1 2 3 4 4 5, pred -> 1 3 2 4 5 5
+    assert m["success"] == pytest.approx(100 * 3 / 6)
+    # classes: y -> sad sad neutral neutral happy happy; pred -> sad neutral sad neutral happy happy
+    assert m["confusion3"] == [[1, 1, 0], [1, 1, 0], [0, 0, 2]]
+    assert m["accuracy3"] == pytest.approx(100 * 4 / 6)
+    assert m["mae"] == pytest.approx(np.abs(pred - y).mean())
+    assert m["subjects"] == 2
+
+
+def test_model_round_trip_and_layout_check(tmp_path):
+    sp = _splits()
+    model = train_emotion(sp, settings_from_config(_fast_cfg()), np.random.default_rng(0))
+    p = save_emotion_model(tmp_path / "model.h5", model, config={"train": _fast_cfg()}, seed=0)
+    loaded = load_emotion_model(p)
+    X = sp.X["test"]
+    np.testing.assert_array_equal(loaded.predict(X), model.predict(X))
+    np.testing.assert_array_equal(loaded.predict(X), loaded.test["pred"])
+    assert loaded.feature_names == sp.feature_names
+    art = read_artefact(p, "emoreact.model")
+    assert art["confusion3"].sum() == sp.n("test") and "curve/val" in art
+    with pytest.raises(InputError, match="column 0 is 'x'"):
+        loaded.predict(X, feature_names=["x"] + sp.feature_names[1:])
+    with pytest.raises(InputError, match="expects"):
+        loaded.predict(X[:, :5])
+    Xn = X[:3].copy()
+    Xn[1, 2] = np.nan
+    out = loaded.predict(Xn)
+    assert np.isnan(out[1]) and np.all(np.isfinite(out[[0, 2]]))
+    with pytest.raises(ArtefactError, match="emoreact.model"):
+        load_emotion_model(_write_features(tmp_path / "features.h5"))
+
+
+def test_feature_rows_selection_and_bad_inputs(tmp_path):
+    d = teacher_features(100, 4, np.random.default_rng(0), n_subjects=10)
+    d["detected"][:5] = False
+    d["features"][:5] = np.nan  # undetected rows carry NaN: dropped, not an error
+    d["converged"][5:8] = False
+    sp = splits_from_arrays(d["features"], d["level"], d["subject"], d["split"], d["detected"],
+                            d["converged"], d["feature_names"])
+    assert sp.n_dropped == 8 and sum(sp.n(s) for s in ("train", "val", "test")) == 92
+    bad = d["features"].copy()
+    bad[50, 1] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        splits_from_arrays(bad, d["level"], d["subject"], d["split"], d["detected"],
+                           d["converged"], d["feature_names"])
+    with pytest.raises(InputError, match="training split"):
+        splits_from_arrays(d["features"], d["level"], d["subject"], np.full(100, 2),
+                           d["detected"], d["converged"], d["feature_names"])
+    with pytest.raises(InputError, match="feature_names"):
+        splits_from_arrays(d["features"], d["level"], d["subject"], d["split"], d["detected"],
+                           d["converged"], d["feature_names"][:3])
+    with pytest.raises(ConfigError, match="threshold"):
+        train_emotion(sp, settings_from_config(_fast_cfg(activation="threshold"), "backprop"),
+                      np.random.default_rng(0))
+    with pytest.raises(ArtefactError, match="no such artefact"):
+        load_features(tmp_path / "missing.h5")
+
+
+def _run(args):
+    return CliRunner().invoke(cli, args, catch_exceptions=False)
+
+
+def test_cli_trains_and_reports_errors_in_one_line(tmp_path):
+    _write_features(tmp_path / "features.h5")
+    r = _run(["--out", str(tmp_path), "train", "--generations", "40", "--population", "12",
+              "--units", "6"])
+    assert r.exit_code == 0, r.output
+    assert "MAE" in r.output and (tmp_path / "model.h5").is_file()
+    r = _run(["--out", str(tmp_path), "train", "--method", "backprop", "--epochs", "20"])
+    assert r.exit_code == 0, r.output
+    assert load_emotion_model(tmp_path / "model_backprop.h5").method == "backprop"
+    bad_cases = [
+        (["train", "--population", "2"], "de_population"),
+        (["train", "--layers", "5"], "layers"),
+        (["train", "--method", "backprop", "--activation", "threshold"], "threshold"),
+        (["train", "--features", str(tmp_path / "nope.h5")], "no such artefact"),
+        (["train", "--features", str(tmp_path / "model.h5")], "emoreact.features"),
+    ]
+    for args, msg in bad_cases:
+        r = _run(["--out", str(tmp_path), *args])
+        assert r.exit_code != 0, args
+        lines = [ln for ln in r.output.splitlines() if ln.strip()]
+        assert len(lines) == 1 and lines[0].startswith("emoreact: error:") and msg in lines[0], \
+            (args, r.output)
+    d = teacher_features(60, 12, np.random.default_rng(0))
+    d["split"][:] = 1
+    names = d.pop("feature_names")
+    write_artefact(tmp_path / "empty" / "features.h5", "emoreact.features", d,
+                   attrs={"feature_names": names})
+    r = _run(["--out", str(tmp_path / "empty"), "train"])
+    assert r.exit_code == 1 and "training split has no usable rows" in r.output
+
+
+def test_sweep_cells_and_tables():
+    cfg = _fast_cfg(table1_epochs=5)
+    t1 = build_cells("table1", cfg)
+    assert len(t1) == 16 and {c["settings"].method for c in t1} == {"backprop"}
+    assert {len(c["settings"].hidden) for c in t1} == {1, 2, 3, 4}
+    t2 = build_cells("table2", cfg)
+    assert [c["key"] for c in t2][:3] == [(3, 2), (3, 20), (3, 200)] and len(t2) == 15
+    sp = _splits(n=200)
+    cells = [t2[0], t2[3], t1[0]]  # NP 3 and NP 10 with 2 generations, one backprop cell
+    res = run_cells(sp, cells, 2, np.random.default_rng(0), workers=1)
+    rows = summarise(cells, res)
+    assert [r["n_seeds"] for r in rows] == [2, 2, 2]
+    md = markdown_table("table2", rows[:2])
+    assert "75.48" in md and "3†" in md and "±" in md
+    again = run_cells(sp, cells, 2, np.random.default_rng(0), workers=1)
+    assert [r["mae"] for r in again] == [r["mae"] for r in res]
+    with pytest.raises(ConfigError, match="--sweep"):
+        build_cells("table9", cfg)
