@@ -1,0 +1,189 @@
+"""The HOAP-3 upper-body model: loading, limits, forward kinematics and batched inverse dynamics."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..config import resource_path
+from ..errors import ConfigError, InputError
+
+__all__ = [
+    "Limits",
+    "ROBOT_URDF",
+    "arm_joint_indices",
+    "inverse_dynamics",
+    "joint_limits",
+    "load_robot",
+]
+
+ROBOT_URDF = ("robots", "hoap3_upper.urdf")
+
+
+def _urdf_path(urdf: str | Path | None) -> Path:
+    if urdf is None or str(urdf) == "":
+        return resource_path(*ROBOT_URDF)
+    p = Path(urdf)
+    if not p.is_file():
+        raise InputError(f"{p}: robot URDF does not exist")
+    return p
+
+
+def load_robot(urdf: str | Path | None = None, armature: float = 0.0) -> pin.Model:
+    """Load the HOAP-3 upper body (or another URDF) as a fixed-base Pinocchio model.
+
+    Parameters
+    ----------
+    urdf : path-like, optional
+        URDF file; default the packaged ``configs/robots/hoap3_upper.urdf``.
+    armature : float
+        Rotor inertia reflected to each joint, kg m² (unpublished for HOAP-3: default 0).
+
+    Returns
+    -------
+    pinocchio.Model
+        nq = nv = 10 for the default model: head yaw, head pitch, then the left and right arm
+        (shoulder pitch, roll, yaw, elbow), in Pinocchio's joint order (see ``model.names``).
+    """
+    path = _urdf_path(urdf)
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise InputError(f"{path}: not a loadable URDF ({exc})") from None
+    if not math.isfinite(armature) or armature < 0:
+        raise ConfigError(f"[trajectory] armature must be >= 0, got {armature}")
+    model.armature = np.full(model.nv, float(armature))
+    model.name = str(path)
+    return model
+
+
+@dataclass
+class Limits:
+    """Per-joint limits in the model's q order (all arrays ``(nv,)``).
+
+    Attributes
+    ----------
+    names : list of str
+    lower, upper : ndarray
+        Joint range, rad ([M] Table 6.4-1).
+    velocity : ndarray
+        rad/s (an ESTIMATE for HOAP-3, from the motor board's velocity-limit command).
+    torque_peak, torque_avg : ndarray
+        Peak and average (RMS) ratings, N m ([M] Table 6.5-1).
+    """
+
+    names: list[str]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    torque_peak: np.ndarray
+    torque_avg: np.ndarray
+
+    def scaled(self, torque_scale: float = 1.0, velocity_scale: float = 1.0) -> "Limits":
+        """A copy with the torque and velocity ratings multiplied (tests tighten them)."""
+        return Limits(list(self.names), self.lower.copy(), self.upper.copy(),
+                      self.velocity * velocity_scale, self.torque_peak * torque_scale,
+                      self.torque_avg * torque_scale)
+
+
+def joint_names(model: pin.Model) -> list[str]:
+    """Names of the 1-DOF joints in q order."""
+    return [str(model.names[j]) for j in range(1, model.njoints)]
+
+
+def joint_limits(model: pin.Model, urdf: str | Path | None = None) -> Limits:
+    """Read the limits of ``model``: ranges, velocity and peak effort from Pinocchio, the average
+    torque rating from the URDF's ``<rating average=...>`` element (peak when absent)."""
+    names = joint_names(model)
+    path = _urdf_path(urdf)
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise InputError(f"{path}: cannot parse URDF ({exc})") from None
+    avg = {}
+    for j in root.iter("joint"):
+        r = j.find("rating")
+        if r is not None and r.get("average") is not None:
+            avg[j.get("name")] = float(r.get("average"))
+    peak = np.asarray(model.effortLimit, dtype=float).copy()
+    lim = Limits(
+        names=names,
+        lower=np.asarray(model.lowerPositionLimit, dtype=float).copy(),
+        upper=np.asarray(model.upperPositionLimit, dtype=float).copy(),
+        velocity=np.asarray(model.velocityLimit, dtype=float).copy(),
+        torque_peak=peak,
+        torque_avg=np.array([avg.get(n, peak[i]) for i, n in enumerate(names)]),
+    )
+    if np.any(lim.upper <= lim.lower) or np.any(lim.torque_peak <= 0) or np.any(lim.velocity <= 0):
+        raise InputError(f"{path}: every joint needs a range, an effort and a velocity limit")
+    return lim
+
+
+def arm_joint_indices(model: pin.Model, side: str) -> np.ndarray:
+    """q indices of one arm's shoulder pitch, roll, yaw and elbow, shape ``(4,)``."""
+    pre = side[0]
+    out = []
+    for j in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"):
+        name = f"{pre}_{j}"
+        if not model.existJointName(name):
+            raise InputError(f"{model.name}: robot model has no joint {name!r}")
+        out.append(model.joints[model.getJointId(name)].idx_q)
+    return np.asarray(out, dtype=int)
+
+
+def head_joint_indices(model: pin.Model) -> np.ndarray:
+    """q indices of head yaw and pitch, shape ``(2,)`` (empty when the model has no head)."""
+    return np.asarray([model.joints[model.getJointId(n)].idx_q for n in ("head_yaw", "head_pitch")
+                       if model.existJointName(n)], dtype=int)
+
+
+class _Pool:
+    """A cached :class:`pinocchio.ModelPool` per model (building one copies the model)."""
+
+    cache: dict[int, tuple[pin.Model, object]] = {}
+
+    @classmethod
+    def get(cls, model: pin.Model):
+        key = id(model)
+        hit = cls.cache.get(key)
+        if hit is None or hit[0] is not model:
+            hit = (model, pin.ModelPool(model, 1))
+            cls.cache[key] = hit
+        return hit[1]
+
+
+def inverse_dynamics(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                     threads: int = 1) -> np.ndarray:
+    """Joint torques by the Recursive Newton-Euler Algorithm, gravity included (Equ. 23-30).
+
+    Equ. 30, tau = ID(model, q, qd, qdd), is Pinocchio's ``rnea``; the samples are handed to
+    ``rneaInParallel`` as one column-major batch so no Python runs per sample.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+    q, v, a : ndarray, shape (n, nv)
+    threads : int
+        Worker threads for ``rneaInParallel`` (1: the same arithmetic as a ``pin.rnea`` loop).
+
+    Returns
+    -------
+    ndarray, shape (n, nv)
+        N m.
+    """
+    q = np.asarray(q, dtype=float)
+    n = q.shape[0]
+    if n == 0:
+        return np.zeros((0, model.nv))
+    pool = _Pool.get(model)
+    if threads > pool.size():
+        pool.resize(threads)
+    tau = np.empty((model.nv, n), order="F")
+    pin.rneaInParallel(int(threads), pool, np.asfortranarray(q.T), np.asfortranarray(np.asarray(v, float).T),
+                       np.asfortranarray(np.asarray(a, float).T), tau)
+    return tau.T
