@@ -25,7 +25,12 @@ test: install
 reproduce: install
 	$(BIN)/emoreact --out $(OUT) prepare
 	# [fit-aam]
-	# [train]
+	$(BIN)/emoreact --out $(OUT) train
+	$(BIN)/emoreact --out $(OUT) train --method backprop
+	$(BIN)/emoreact --out $(OUT) train --method hybrid
+	$(BIN)/emoreact --out $(OUT) train --sweep table1
+	$(BIN)/emoreact --out $(OUT) train --sweep table2
+	$(BIN)/emoreact --out $(OUT) train --sweep compare
 	# [xinren]
 	# [trajectory]
 	# [react]
