@@ -1,0 +1,410 @@
+"""Building an AAM from landmarked faces: Procrustes + shape PCA (Equ. 1), Delaunay mesh and
+reference frames, warped and normalised textures (Equ. 2), texture PCA (Equ. 3), the combined
+appearance model (Equ. 4-7), fitter tables, the box-to-shape initialisation, the regression
+cascade, the quality threshold, and the per-scale choice of fitting algorithm by measurement."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+from scipy.linalg import eigh
+from scipy.spatial import Delaunay
+
+from ..errors import ConfigError, InputError
+from ._detect import DETECTOR_DEFAULTS, detect_faces, init_shape_from_box, learn_box_template, match_box
+from ._fit import (ALGORITHMS, _Level, _to_level, fit_aam, level_image, prepare_image,
+                   prepare_tables, shape_diagonal)
+from ._metrics import nme
+from ._model import AAM, ScaleModel, normalise_texture
+from ._procrustes import align_similarity, apply_similarity, generalised_procrustes, similarity_params
+from ._warp import build_frame, sample_texture
+
+__all__ = ["BUILD_DEFAULTS", "build_aam", "init_errors", "perturbed_inits", "pca_rows"]
+
+BUILD_DEFAULTS: dict[str, Any] = {
+    "scales": [0.5, 1.0], "diagonal": 90.0, "colour": False,
+    "shape_variance": 0.95, "max_shape_modes": 30,
+    "texture_variance": 0.95, "max_texture_modes": 120, "appearance_variance": 0.98,
+    "shape_clip": 3.0, "tolerance": 0.05,
+    "poic_iterations": 20, "aic_iterations": 8,
+    "sdm_stages": 3, "sdm_pixels": 800, "sdm_perturbations": 8, "sdm_ridge": 0.05,
+    "sdm_max_samples": 20000,
+    "candidates": ["poic", "aic", "sdm", "sdm+poic"], "time_budget_ms": 4.0,
+    "select_faces": 100, "residual_quantile": 0.99, "residual_margin": 1.25,
+    "box_max_faces": 2000, **DETECTOR_DEFAULTS,
+}
+
+Progress = Callable[[Iterable], Iterable]
+
+
+def _identity(it: Iterable) -> Iterable:
+    return it
+
+
+def pca_rows(X: np.ndarray, fraction: float, max_k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PCA of the rows of a centred matrix, on the smaller Gram side, without copying ``X``.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, D) float32, rows already mean-centred (not modified)
+    fraction : float in (0, 1]
+        Keep the fewest modes explaining at least this fraction of the variance.
+    max_k : int
+
+    Returns
+    -------
+    modes : ndarray, shape (D, k) float32, orthonormal columns
+    var : ndarray, shape (k,) eigenvalues
+    coeffs : ndarray, shape (n, k) float64, ``X @ modes``
+    """
+    n, D = X.shape
+    if n < 2:
+        raise InputError("need at least two training faces for PCA")
+    if n <= D:
+        K = (X @ X.T).astype(np.float64)                         # (n, n) Gram matrix
+        w, U = eigh(K)
+        w, U = np.maximum(w[::-1], 0.0), U[:, ::-1]
+    else:
+        C = (X.T @ X).astype(np.float64)                         # (D, D) scatter matrix
+        w, V = eigh(C)
+        w, V = np.maximum(w[::-1], 0.0), V[:, ::-1]
+    total = w.sum()
+    if total <= 0:
+        raise InputError("training data has no variance (all faces identical?)")
+    k = int(np.searchsorted(np.cumsum(w) / total, min(fraction, 1.0) - 1e-12) + 1)
+    k = max(1, min(k, max_k, n - 1, D))
+    if n <= D:
+        modes = (X.T @ (U[:, :k] / np.sqrt(np.maximum(w[:k], 1e-12))).astype(np.float32))
+        q, _ = np.linalg.qr(modes.astype(np.float64))
+        modes = (q * np.sign(np.sum(q * modes, axis=0))).astype(np.float32)
+    else:
+        modes = V[:, :k].astype(np.float32)
+    coeffs = (X @ modes).astype(np.float64)
+    return modes, w[:k] / (n - 1), coeffs
+
+
+def _choose_k(var: np.ndarray, fraction: float, max_k: int) -> int:
+    k = int(np.searchsorted(np.cumsum(var) / var.sum(), min(fraction, 1.0) - 1e-12) + 1)
+    return max(1, min(k, max_k, var.size))
+
+
+def _similarity_basis(s0: np.ndarray) -> np.ndarray:
+    c = s0 - s0.mean(0)
+    rot = np.stack([-c[:, 1], c[:, 0]], 1)
+    tx = np.tile([1.0, 0.0], (s0.shape[0], 1))
+    ty = np.tile([0.0, 1.0], (s0.shape[0], 1))
+    return np.stack([c.ravel(), rot.ravel(), tx.ravel(), ty.ravel()], 1)
+
+
+def _check_config(cfg: dict[str, Any]) -> None:
+    scales = list(cfg["scales"])
+    if not scales or any(not (0 < f <= 1.0) for f in scales) or sorted(scales) != scales:
+        raise ConfigError(f"[fit_aam] scales must be increasing fractions in (0, 1], got {scales}")
+    for key in ("shape_variance", "texture_variance", "appearance_variance"):
+        if not (0 < float(cfg[key]) <= 1):
+            raise ConfigError(f"[fit_aam] {key} must be in (0, 1], got {cfg[key]}")
+    if float(cfg["diagonal"]) < 20:
+        raise ConfigError(f"[fit_aam] diagonal must be >= 20 px, got {cfg['diagonal']}")
+    bad = [a for a in cfg["candidates"] if a not in ALGORITHMS]
+    if bad or not cfg["candidates"]:
+        raise ConfigError(f"[fit_aam] candidates: unknown algorithm(s) {bad} (known: {', '.join(ALGORITHMS)})")
+
+
+# ------------------------------------------------------------------------- init error model
+
+
+def init_errors(mean_shape: np.ndarray, inits: np.ndarray, truths: np.ndarray) -> np.ndarray:
+    """Initialisation errors as ``(log scale, angle, dx, dy)`` rows, translations in units of the
+    true shape's box diagonal: the similarity taking the true shape's placement to the init's."""
+    At, tt = align_similarity(np.broadcast_to(mean_shape, truths.shape), truths)
+    Ai, ti = align_similarity(np.broadcast_to(mean_shape, inits.shape), inits)
+    rel = np.linalg.inv(At) @ Ai
+    scale, angle = similarity_params(rel)
+    diag = np.array([shape_diagonal(t) for t in truths])
+    return np.column_stack([np.log(scale), angle, (ti - tt) / diag[:, None]])
+
+
+def perturbed_inits(mean_shape: np.ndarray, truths: np.ndarray, errors: np.ndarray,
+                    rng: np.random.Generator, jitter: float = 0.3) -> np.ndarray:
+    """Initial shapes: the mean shape placed like each truth, then moved by an error drawn from
+    ``errors`` (rows of :func:`init_errors`) plus Gaussian jitter of ``jitter`` × their spread."""
+    n = truths.shape[0]
+    pick = errors[rng.integers(0, errors.shape[0], n)]
+    spread = errors.std(axis=0) + np.array([0.01, np.deg2rad(1.0), 0.01, 0.01])
+    e = pick + rng.normal(0.0, 1.0, (n, 4)) * spread * jitter
+    At, tt = align_similarity(np.broadcast_to(mean_shape, truths.shape), truths)
+    sc = np.exp(e[:, 0])
+    R = np.stack([np.stack([np.cos(e[:, 1]), -np.sin(e[:, 1])], -1),
+                  np.stack([np.sin(e[:, 1]), np.cos(e[:, 1])], -1)], -2) * sc[:, None, None]
+    A = At @ R
+    diag = np.array([shape_diagonal(t) for t in truths])
+    t = tt + e[:, 2:] * diag[:, None]
+    return apply_similarity(A, t, np.broadcast_to(mean_shape, truths.shape))
+
+
+_DEFAULT_ERRORS = np.array([[0.0, 0.0, 0.0, 0.0]])
+_DEFAULT_SPREAD = np.array([0.08, np.deg2rad(6.0), 0.05, 0.05])
+
+
+# ------------------------------------------------------------------------------------- build
+
+
+def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | None,
+              rng: np.random.Generator, *, val_images: np.ndarray | None = None,
+              val_landmarks: np.ndarray | None = None, progress: Progress = _identity,
+              log: Callable[[str], None] = lambda m: None) -> AAM:
+    """Build a multi-resolution AAM.
+
+    Parameters
+    ----------
+    images : ndarray, shape (n, H, W) or (n, H, W, 3) uint8
+        Training faces (grey or BGR).
+    landmarks : ndarray, shape (n, P, 2)
+        Their landmarks, pixels, any point count P >= 3.
+    cfg : dict
+        The ``[fit_aam]`` section (missing keys take :data:`BUILD_DEFAULTS`).
+    rng : numpy.random.Generator
+        Draws the regression cascade's training perturbations and the selection subset.
+    val_images, val_landmarks : optional
+        Held-out faces for choosing the fitting algorithm per scale (default: a slice of train).
+    progress : callable wrapping an iterable (progress bar)
+    log : callable
+        Receives one-line progress notes.
+
+    Returns
+    -------
+    AAM
+    """
+    cfg = {**BUILD_DEFAULTS, **(cfg or {})}
+    _check_config(cfg)
+    L = np.asarray(landmarks, dtype=np.float64)
+    if L.ndim != 3 or L.shape[2] != 2 or L.shape[1] < 3:
+        raise InputError(f"landmarks must be (n, P, 2) with P >= 3, got {L.shape}")
+    if not np.all(np.isfinite(L)):
+        raise InputError("training landmarks contain NaN")
+    n, P = L.shape[:2]
+    channels = 3 if cfg["colour"] else 1
+    if channels == 3 and np.asarray(images).ndim != 4:
+        raise ConfigError("[fit_aam] colour = true needs colour (BGR) images; the data set is grey")
+    t_start = time.perf_counter()
+
+    # shape model (Equ. 1)
+    aligned, mean = generalised_procrustes(L)
+    Xs = (aligned - mean).reshape(n, -1)
+    U, sv, Vt = np.linalg.svd(Xs, full_matrices=False)
+    svar = sv ** 2 / max(n - 1, 1)
+    ks = min(_choose_k(svar, float(cfg["shape_variance"]), int(cfg["max_shape_modes"])), n - 1)
+    shape_modes = Vt[:ks].T.copy()
+    shape_var = svar[:ks]
+    b_s = Xs @ shape_modes
+    triangles = Delaunay(mean).simplices.astype(np.int32)
+    log(f"shape model: {ks} modes ({shape_var.sum() / svar.sum():.1%} of variance), "
+        f"{len(triangles)} triangles")
+
+    # reference frames, one per scale
+    diag = float(cfg["diagonal"])
+    scales: list[ScaleModel] = []
+    for f in cfg["scales"]:
+        frame = build_frame(mean, triangles, diag * f)
+        A, _ = align_similarity(mean, frame.shape)
+        sigma = float(np.hypot(A[0, 0], A[1, 0]))
+        basis, _ = np.linalg.qr(np.concatenate([_similarity_basis(frame.shape), shape_modes], 1))
+        scales.append(ScaleModel(factor=float(f), frame=frame, sigma=sigma, basis=basis,
+                                 tex_mean=np.zeros(0), tex_modes=np.zeros((0, 0)),
+                                 tex_var=np.zeros(0)))
+
+    # textures (Equ. 2), one float32 matrix per scale, filled in place
+    texs = [np.empty((n, sm.frame.n_pixels * channels), dtype=np.float32) for sm in scales]
+    for i in progress(range(n)):
+        img = prepare_image(images[i], channels)
+        d = shape_diagonal(L[i])
+        for sm, X in zip(scales, texs):
+            im, kx, ky = level_image(img, sm.factor * diag / d)
+            X[i] = normalise_texture(sample_texture(im, sm.frame, _to_level(L[i], kx, ky)).ravel())
+
+    # texture PCA (Equ. 3) and combined model (Equ. 4-5) per scale
+    for sm, X in zip(scales, texs):
+        mean_g = X.mean(axis=0)
+        for lo in range(0, n, 4096):
+            X[lo:lo + 4096] -= mean_g
+        modes, tvar, b_g = pca_rows(X, float(cfg["texture_variance"]), int(cfg["max_texture_modes"]))
+        sm.tex_mean, sm.tex_modes, sm.tex_var = mean_g, modes, tvar
+        sm.ws = float(np.sqrt(tvar.sum() / shape_var.sum()))
+        b = np.concatenate([sm.ws * b_s, b_g], axis=1)
+        w, Q = eigh(b.T @ b / max(n - 1, 1))
+        w, Q = np.maximum(w[::-1], 0), Q[:, ::-1]
+        kc = _choose_k(w, float(cfg["appearance_variance"]), b.shape[1])
+        sm.q, sm.c_var = Q[:, :kc].copy(), w[:kc]
+        prepare_tables(sm, channels, triangles)
+        log(f"scale {sm.factor:g}: {sm.frame.n_pixels} px, {modes.shape[1]} texture modes, "
+            f"{kc} appearance modes")
+    del texs
+
+    model = AAM(mean_shape=mean, shape_modes=shape_modes, shape_var=shape_var,
+                triangles=triangles, diagonal=diag, channels=channels, scales=scales,
+                box_template=np.zeros((P, 2)), meta={"shape_clip": float(cfg["shape_clip"]),
+                                                       "tolerance": float(cfg["tolerance"]),
+                                                       "n_train": int(n)})
+    det = {k: cfg[k] for k in DETECTOR_DEFAULTS}
+    model.meta["detector"] = det
+
+    # box-to-shape similarity from Haar detections on (up to box_max_faces) training faces
+    sub = rng.permutation(n)[: int(cfg["box_max_faces"])]
+    boxes, idx = [], []
+    for i in progress(sub):
+        found = detect_faces(np.asarray(images[i]), **det)
+        j = match_box(found, L[i])
+        if j >= 0:
+            boxes.append(found[j])
+            idx.append(i)
+    idx = np.asarray(idx, dtype=int)
+    if len(idx) >= 5:
+        model.box_template = learn_box_template(mean, np.asarray(boxes), L[idx])
+        inits = np.stack([init_shape_from_box(model, b) for b in boxes])
+        errors = init_errors(mean, inits, L[idx])
+        model.meta["box_detected"] = [int(len(idx)), int(len(sub))]
+    else:
+        # no usable detections: a box 1.15 × the shape's extent, centred; the init error model is
+        # then a generic Gaussian (recorded so a user can see it)
+        lo, hi = L.min(axis=1), L.max(axis=1)
+        side = (hi - lo).max(axis=1) * 1.15
+        bx = np.column_stack([(lo + hi) / 2 - side[:, None] / 2, side, side])
+        model.box_template = learn_box_template(mean, bx, L)
+        errors = _DEFAULT_ERRORS
+        model.meta["box_detected"] = [int(len(idx)), int(len(sub))]
+        log(f"only {len(idx)} of {len(sub)} training faces detected: box template from landmarks")
+    spread = errors.std(axis=0) if len(errors) > 1 else _DEFAULT_SPREAD
+    model.meta["init_error_std"] = [float(v) for v in spread]
+    if len(errors) < 20:
+        errors = np.random.default_rng(0).normal(0, 1, (200, 4)) * _DEFAULT_SPREAD + errors.mean(0)
+    model.meta["init_errors"] = errors.tolist() if len(errors) <= 4000 else errors[:4000].tolist()
+
+    # quality threshold: texture residual at the true shapes
+    levels = [_Level(model, sm) for sm in scales]
+    for lv in levels:
+        lv.lim = np.sqrt(shape_var)
+    res = []
+    for i in rng.permutation(n)[:500]:
+        img = prepare_image(images[i], channels)
+        im, kx, ky = level_image(img, diag / shape_diagonal(L[i]))
+        res.append(levels[-1].residual(levels[-1].sample(im, _to_level(L[i], kx, ky))))
+    model.residual_threshold = float(np.quantile(res, float(cfg["residual_quantile"]))
+                                     * float(cfg["residual_margin"]))
+    model.meta["residual_at_truth_median"] = float(np.median(res))
+
+    # regression cascade
+    if any("sdm" in a for a in cfg["candidates"]):
+        _train_sdm(model, levels, images, L, errors, cfg, rng, progress, log)
+
+    # choose the algorithm per scale by measurement
+    _select_plan(model, images, L, val_images, val_landmarks, errors, cfg, rng, log)
+    model.meta["build_seconds"] = float(time.perf_counter() - t_start)
+    return model
+
+
+def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, progress, log) -> None:
+    """Train the cascade of linear regressors (Cootes' ``δp = R δg``, in stages) level by level
+    on perturbed initialisations drawn from the measured box-initialisation errors; samples
+    carry their shapes from one stage and level to the next, as the fitter will."""
+    n, P = L.shape[:2]
+    per = max(1, min(int(cfg["sdm_perturbations"]), int(cfg["sdm_max_samples"]) // n))
+    face = np.repeat(np.arange(n), per)
+    truth = L[face]
+    cur = perturbed_inits(model.mean_shape, truth, errors, rng)
+    d0 = np.array([shape_diagonal(s) for s in cur])
+    clip = float(cfg["shape_clip"])
+    ridge = float(cfg["sdm_ridge"])
+    stages = int(cfg["sdm_stages"])
+    channels = model.channels
+    for lv, sm in zip(levels, model.scales):
+        npx = sm.frame.n_pixels
+        keep = np.sort(np.random.default_rng(1234).permutation(npx)[: int(cfg["sdm_pixels"])])
+        sm.tables["sdm_pixels"] = keep
+        lv.sdm_w = np.ascontiguousarray(sm.frame.weights[keep], dtype=np.float32)
+        F = keep.size * channels
+        rs = []
+        starts = np.searchsorted(face, np.arange(n + 1))
+        for _stage in range(stages):
+            phi = np.empty((face.size, F + 1), dtype=np.float32)
+            phi[:, -1] = 1.0
+            tgt = np.empty((face.size, lv.B.shape[1]))
+            sims = []
+            for i in progress(range(n)):
+                img = prepare_image(images[i], channels)
+                for j in range(starts[i], starts[i + 1]):
+                    im, kx, ky = level_image(img, sm.factor * model.diagonal / d0[j])
+                    sl = _to_level(cur[j], kx, ky)
+                    A, t = lv.align(sl)
+                    Ai = np.linalg.inv(A)
+                    tl = _to_level(truth[j], kx, ky)
+                    tgt[j] = (((tl - t) @ Ai.T) - ((sl - t) @ Ai.T)).ravel() @ lv.B
+                    phi[j, :-1] = lv.sample(im, sl, lv.sdm_w)
+                    sims.append((kx, ky, A, t))
+            G = (phi.T @ phi).astype(np.float64)
+            lam = ridge * float(np.mean(np.diag(G)[:-1]))
+            G[np.arange(F), np.arange(F)] += lam
+            R = np.linalg.solve(G, (phi.T.astype(np.float64) @ tgt)).T      # (n_p, F+1)
+            rs.append(R.astype(np.float32))
+            dp = phi.astype(np.float64) @ R.T
+            for j in range(face.size):
+                kx, ky, A, t = sims[j]
+                sl = _to_level(cur[j], kx, ky)
+                frame_s = (sl - t) @ np.linalg.inv(A).T + (lv.B @ dp[j]).reshape(P, 2)
+                new, *_ = lv.project(frame_s @ A.T + t, clip)
+                cur[j] = (new + 0.5) / np.array([kx, ky]) - 0.5
+            err = np.mean([nme(c, t) for c, t in zip(cur[:2000], truth[:2000])])
+            log(f"regression scale {sm.factor:g} stage {_stage + 1}: training NME {err:.4f}")
+        sm.tables["sdm_r"] = np.stack(rs)
+
+
+def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, rng, log) -> None:
+    """Measure every combination of candidate algorithms per scale on held-out faces (from Haar
+    initialisations where detected, else perturbed truth) and keep the most accurate one within
+    the time budget (among those within 1 % of the best NME, the fastest)."""
+    if val_images is None or val_landmarks is None or len(val_landmarks) == 0:
+        pick = rng.permutation(len(L))[: int(cfg["select_faces"])]
+        vi, vl = [images[i] for i in pick], L[pick]
+    else:
+        pick = rng.permutation(len(val_landmarks))[: int(cfg["select_faces"])]
+        vi, vl = [val_images[i] for i in pick], np.asarray(val_landmarks, np.float64)[pick]
+    inits, truth, imgs = [], [], []
+    det = model.meta["detector"]
+    for im, t in zip(vi, vl):
+        found = detect_faces(np.asarray(im), **det)
+        j = match_box(found, t)
+        if j >= 0:
+            inits.append(init_shape_from_box(model, found[j]))
+            truth.append(t)
+            imgs.append(im)
+    source = "haar"
+    if len(inits) < 10:
+        source = "perturbed"
+        imgs, truth = list(vi), list(vl)
+        inits = list(perturbed_inits(model.mean_shape, np.asarray(vl), errors, rng))
+    iters = {"poic": int(cfg["poic_iterations"]), "aic": int(cfg["aic_iterations"]),
+             "sdm": int(cfg["sdm_stages"]), "sdm+poic": int(cfg["poic_iterations"])}
+    cands = [a for a in cfg["candidates"] if a in ALGORITHMS]
+    table = []
+    for combo in itertools.product(cands, repeat=len(model.scales)):
+        plan = [{"algorithm": a, "iterations": iters[a]} for a in combo]
+        errs, ms = [], []
+        for im, s_init, t in zip(imgs, inits, truth):
+            r = fit_aam(model, im, s_init, plan=plan)
+            errs.append(nme(r.landmarks, t))
+            ms.append(r.time_ms)
+        table.append({"plan": list(combo), "nme_mean": float(np.mean(errs)),
+                      "nme_median": float(np.median(errs)), "ms_median": float(np.median(ms))})
+    budget = float(cfg["time_budget_ms"])
+    ok = [r for r in table if r["ms_median"] <= budget] or table
+    best = min(r["nme_mean"] for r in ok)
+    near = [r for r in ok if r["nme_mean"] <= best * 1.01]
+    chosen = min(near, key=lambda r: r["ms_median"])
+    model.plan = [{"algorithm": a, "iterations": iters[a]} for a in chosen["plan"]]
+    model.meta["selection"] = {"faces": len(imgs), "init": source, "table": table,
+                               "chosen": chosen["plan"]}
+    log(f"fitting plan by measurement on {len(imgs)} faces ({source} inits): "
+        f"{' → '.join(chosen['plan'])}, NME {chosen['nme_mean']:.4f}, {chosen['ms_median']:.2f} ms")

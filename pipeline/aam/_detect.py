@@ -1,0 +1,100 @@
+"""Haar-cascade face detection (seed §2.B, Viola & Jones via OpenCV) and the box-to-shape
+initialisation learned on the training set."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ._procrustes import align_similarity, apply_similarity
+
+__all__ = ["DETECTOR_DEFAULTS", "detect_faces", "init_shape_from_box", "learn_box_template",
+           "match_box"]
+
+DETECTOR_DEFAULTS = {"scale_factor": 1.1, "min_neighbors": 4, "min_size_frac": 0.2}
+
+
+@lru_cache(maxsize=1)
+def _cascade() -> cv2.CascadeClassifier:
+    path = cv2.data.haarcascades + "haarcascade_frontalface_default.xml"
+    cc = cv2.CascadeClassifier(path)
+    if cc.empty():
+        raise InputError(f"{path}: cannot load OpenCV's Haar frontal-face cascade")
+    return cc
+
+
+def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.1, min_neighbors: int = 4,
+                 min_size_frac: float = 0.2) -> np.ndarray:
+    """Frontal faces found by OpenCV's Haar cascade, largest first.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W) uint8 (BGR ``(H, W, 3)`` is converted)
+    scale_factor, min_neighbors : cascade parameters
+    min_size_frac : float
+        Smallest face side as a fraction of the shorter image side (at least 20 px).
+
+    Returns
+    -------
+    ndarray, shape (k, 4) float32
+        Boxes ``x, y, w, h`` in pixels; ``k = 0`` when there is no face.
+    """
+    img = np.asarray(gray)
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.dtype != np.uint8:
+        img = np.clip(img, 0, 255).astype(np.uint8)
+    side = max(20, int(min(img.shape[:2]) * min_size_frac))
+    boxes = _cascade().detectMultiScale(img, scaleFactor=scale_factor, minNeighbors=min_neighbors,
+                                        minSize=(side, side))
+    boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
+    order = np.argsort(-(boxes[:, 2] * boxes[:, 3]), kind="stable")
+    return boxes[order]
+
+
+def init_shape_from_box(model, box: np.ndarray) -> np.ndarray:
+    """Initial landmarks ``(P, 2)`` for a face box ``(x, y, w, h)``: the learned box template
+    (a similarity image of the mean shape, in box units) placed in the box."""
+    x, y, w, h = (float(v) for v in np.asarray(box).ravel()[:4])
+    return model.box_template * np.array([w, h]) + np.array([x, y])
+
+
+def match_box(boxes: np.ndarray, landmarks: np.ndarray) -> int:
+    """Index of the detection belonging to a face with known ``landmarks``: the box containing the
+    landmark centroid whose centre is nearest to it, or -1."""
+    if len(boxes) == 0:
+        return -1
+    c = landmarks.mean(axis=0)
+    centres = boxes[:, :2] + boxes[:, 2:] / 2
+    inside = ((boxes[:, 0] <= c[0]) & (c[0] <= boxes[:, 0] + boxes[:, 2])
+              & (boxes[:, 1] <= c[1]) & (c[1] <= boxes[:, 1] + boxes[:, 3]))
+    if not inside.any():
+        return -1
+    d = np.where(inside, np.hypot(*(centres - c).T), np.inf)
+    return int(np.argmin(d))
+
+
+def learn_box_template(mean_shape: np.ndarray, boxes: np.ndarray,
+                       landmarks: np.ndarray) -> np.ndarray:
+    """The box-to-shape similarity: the similarity image of the mean shape that best fits (least
+    squares) the training shapes expressed in their detection boxes' units.
+
+    Parameters
+    ----------
+    mean_shape : ndarray, shape (P, 2)
+    boxes : ndarray, shape (n, 4)
+        One matched detection per training face.
+    landmarks : ndarray, shape (n, P, 2)
+
+    Returns
+    -------
+    ndarray, shape (P, 2)
+        Template in box units.
+    """
+    u = (landmarks - boxes[:, None, :2]) / boxes[:, None, 2:]
+    target = u.mean(axis=0)
+    A, t = align_similarity(mean_shape, target)
+    return apply_similarity(A, t, mean_shape)

@@ -1,0 +1,304 @@
+"""The Active Appearance Model: shape model (Equ. 1), texture model (Equ. 2-3), combined
+appearance model (Equ. 4-7), and the per-scale reference frames and fitting tables.
+
+Storage layout in ``aam.h5`` (schema ``emoreact.aam`` v1): global arrays at the root
+(``mean_shape``, ``shape_modes``, ``shape_var``, ``triangles``, ``box_template``) and one group
+``scale{l}/`` per resolution level (coarse to fine) with its frame, texture model, combined model
+and fitter tables. Root attributes hold the scalars (``diagonal``, ``channels``, ``plan``, ...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..artefacts import read_artefact, write_artefact
+from ..errors import ArtefactError
+from ._procrustes import align_similarity, apply_similarity
+from ._warp import Frame, warp_from_frame
+
+__all__ = ["AAM", "SCHEMA", "ScaleModel", "load_aam", "normalise_texture", "save_aam"]
+
+SCHEMA = "emoreact.aam"
+SCHEMA_VERSION = 1
+
+
+def normalise_texture(g_im: np.ndarray) -> np.ndarray:
+    """Photometric normalisation ``g = (g_im - β) / α`` (Equ. 2).
+
+    The seed fits α and β "recursively" against the normalised mean (Cootes); with the mean itself
+    zero-mean and unit-variance that fixed point is the closed form used here: β the mean and α the
+    standard deviation of the sampled texture. Works on a vector ``(D,)`` or rows ``(n, D)``.
+    """
+    g = np.asarray(g_im, dtype=np.float32)
+    beta = g.mean(axis=-1, keepdims=True)
+    g = g - beta
+    alpha = np.sqrt((g * g).mean(axis=-1, keepdims=True))
+    return g / np.maximum(alpha, 1e-6)
+
+
+@dataclass
+class ScaleModel:
+    """One resolution level of the model.
+
+    Attributes
+    ----------
+    factor : float
+        Size of this level's frame relative to the finest (1.0).
+    frame : Frame
+        Reference frame; ``frame.shape`` is ``s0 = sigma * mean_shape + offset``.
+    sigma : float
+        Scale of the unit-norm mean shape in this frame.
+    basis : ndarray, shape (2P, 4 + ks)
+        Orthonormal frame-shape basis: 4 similarity directions then the shape modes (x, y
+        interleaved), the parameters ``p`` the gradient-based fitters update.
+    tex_mean : ndarray, shape (D,)
+        Mean normalised texture ``g̃`` (D = N pixels × C channels, pixel-major).
+    tex_modes : ndarray, shape (D, kg)
+        ``P_g`` of Equ. 3 (orthonormal columns).
+    tex_var : ndarray, shape (kg,)
+    ws : float
+        Shape weight ``W_s = ws·I`` of Equ. 4 (Cootes: sqrt of texture over shape total variance).
+    q : ndarray, shape (ks + kg, kc)
+        Eigenvectors ``Q`` of the combined model (Equ. 5); rows ``[:ks]`` are ``Q_s``.
+    c_var : ndarray, shape (kc,)
+    tables : dict of str to ndarray
+        Fitter tables (precomputed Jacobians, regression matrices); see ``_fit.py``.
+    """
+
+    factor: float
+    frame: Frame
+    sigma: float
+    basis: np.ndarray
+    tex_mean: np.ndarray
+    tex_modes: np.ndarray
+    tex_var: np.ndarray
+    ws: float = 1.0
+    q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    c_var: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tables: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class AAM:
+    """A multi-resolution Active Appearance Model.
+
+    Attributes
+    ----------
+    mean_shape : ndarray, shape (P, 2)
+        ``x̃`` of Equ. 1: Procrustes mean, centred, unit Frobenius norm.
+    shape_modes : ndarray, shape (2P, ks)
+        ``P_s`` (orthonormal columns, x/y interleaved).
+    shape_var : ndarray, shape (ks,)
+        Eigenvalues (variance of ``b_s``).
+    triangles : ndarray, shape (T, 3)
+        Delaunay triangulation of the mean shape.
+    diagonal : float
+        Bounding-box diagonal of the mean shape in the finest frame, pixels.
+    channels : int
+        1 (grey) or 3 (BGR).
+    scales : list of ScaleModel
+        Coarse to fine.
+    box_template : ndarray, shape (P, 2)
+        Mean shape in face-box units (x, y in [0, 1] of the box) learned from Haar detections on
+        the training set: ``init = box_xy + box_wh * template``.
+    residual_threshold : float
+        Texture residual above which a fit is flagged as failed.
+    plan : list of dict
+        Per scale (coarse to fine): ``{"algorithm": ..., "iterations": ...}`` — the default fit.
+    meta : dict
+        Build measurements and settings (markup, detector parameters, selection table, ...).
+    """
+
+    mean_shape: np.ndarray
+    shape_modes: np.ndarray
+    shape_var: np.ndarray
+    triangles: np.ndarray
+    diagonal: float
+    channels: int
+    scales: list[ScaleModel]
+    box_template: np.ndarray
+    residual_threshold: float = np.inf
+    plan: list[dict[str, Any]] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_points(self) -> int:
+        return int(self.mean_shape.shape[0])
+
+    @property
+    def n_shape(self) -> int:
+        return int(self.shape_modes.shape[1])
+
+    @property
+    def n_appearance(self) -> int:
+        return int(self.scales[-1].q.shape[1])
+
+    # -- shape model (Equ. 1) ----------------------------------------------------------------
+    def shape_params(self, landmarks: np.ndarray, clip: float | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``b_s = P_s^T (x - x̃)`` of shapes aligned to the mean (Equ. 1 inverted).
+
+        Parameters
+        ----------
+        landmarks : ndarray, shape (P, 2) or (n, P, 2)
+        clip : float, optional
+            Limit ``|b_s|`` to ``clip`` standard deviations.
+
+        Returns
+        -------
+        b_s : ndarray, shape (ks,) or (n, ks)
+        A, t : similarity from the model frame (unit mean) to the image
+        """
+        x = np.asarray(landmarks, dtype=np.float64)
+        mean = np.broadcast_to(self.mean_shape, x.shape)
+        A, t = align_similarity(x, mean)              # image -> model frame
+        aligned = apply_similarity(A, t, x)
+        b = (aligned - mean).reshape(*x.shape[:-2], -1) @ self.shape_modes
+        if clip is not None:
+            lim = clip * np.sqrt(self.shape_var)
+            b = np.clip(b, -lim, lim)
+        Ai = np.linalg.inv(A)
+        return b, Ai, -np.einsum("...ij,...j->...i", Ai, t)
+
+    def shape_instance(self, b_s: np.ndarray) -> np.ndarray:
+        """``x = x̃ + P_s b_s`` (Equ. 1) in the unit-norm model frame, ``(P, 2)`` or ``(n, P, 2)``."""
+        b = np.asarray(b_s, dtype=np.float64)
+        d = b @ self.shape_modes.T
+        return self.mean_shape + d.reshape(*b.shape[:-1], self.n_points, 2)
+
+    # -- combined model (Equ. 4-7) -----------------------------------------------------------
+    def appearance_params(self, b_s: np.ndarray, b_g: np.ndarray) -> np.ndarray:
+        """``c = Q^T [W_s b_s; b_g]`` (Equ. 4-5, Q orthonormal), finest scale."""
+        sm = self.scales[-1]
+        b = np.concatenate([sm.ws * np.asarray(b_s), np.asarray(b_g)], axis=-1)
+        return b @ sm.q
+
+    def from_appearance(self, c: np.ndarray, scale: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """Shape and texture from appearance parameters ``c`` (Equ. 6-7).
+
+        The seed's Equ. 6 prints ``x = x̃ + P_x W_x O_x c``; read as Cootes'
+        ``x = x̃ + P_s W_s^{-1} Q_s c`` (``O``/``Q`` and ``W``/``W^{-1}`` garbled in extraction).
+
+        Returns
+        -------
+        shape : ndarray, shape (P, 2), unit-norm model frame
+        texture : ndarray, shape (D,), normalised texture ``g = g̃ + P_g Q_g c``
+        """
+        sm = self.scales[scale]
+        ks = self.n_shape
+        b = sm.q @ np.asarray(c, dtype=np.float64)
+        shape = self.shape_instance(b[:ks] / sm.ws)
+        tex = sm.tex_mean + sm.tex_modes @ b[ks:].astype(np.float32)
+        return shape, tex
+
+    def synthesise(self, c: np.ndarray, size: int | None = None, scale: int = -1
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """A face image from appearance parameters ``c`` (Equ. 6-7 then the inverse warp).
+
+        Parameters
+        ----------
+        c : ndarray, shape (kc,)
+        size : int, optional
+            Side of the square output; default the frame size.
+
+        Returns
+        -------
+        image : ndarray, shape (size, size) or (size, size, C) uint8
+            Texture de-normalised to mean 128, std 40, on a black background.
+        landmarks : ndarray, shape (P, 2)
+        """
+        shape, tex = self.from_appearance(c, scale)
+        return self.render(shape, tex, size, scale)
+
+    def render(self, shape: np.ndarray, texture: np.ndarray, size: int | None = None,
+               scale: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """Draw a model-frame ``shape`` (P, 2) with a normalised ``texture`` (D,) as an image,
+        centred in a ``size`` square at the frame's scale (see :meth:`synthesise`)."""
+        sm = self.scales[scale]
+        size = size or int(1.25 * max(sm.frame.height, sm.frame.width))
+        A, t = align_similarity(self.mean_shape, sm.frame.shape)
+        pts = apply_similarity(A, t, np.asarray(shape, np.float64))
+        pts = pts - pts.mean(0) + np.array([size / 2.0, size / 2.0])
+        tex_img = (np.asarray(texture) * 40.0 + 128.0).reshape(sm.frame.n_pixels, self.channels)
+        img, _ = warp_from_frame(tex_img if self.channels > 1 else tex_img[:, 0], sm.frame, pts,
+                                 (size, size))
+        return np.clip(img, 0, 255).astype(np.uint8), pts
+
+
+# ------------------------------------------------------------------------------------ storage
+
+
+def _frame_arrays(prefix: str, f: Frame) -> dict[str, np.ndarray]:
+    return {f"{prefix}/frame_shape": f.shape, f"{prefix}/frame_pixels": f.pixels,
+            f"{prefix}/frame_weights": f.weights,
+            f"{prefix}/frame_size": np.array([f.height, f.width], np.int64)}
+
+
+def save_aam(path: str | Path, model: AAM, *, config: Any = None, seed: int | None = None,
+             inputs: Any = ()) -> Path:
+    """Write ``model`` to ``path`` as an ``emoreact.aam`` artefact (atomic)."""
+    arrays: dict[str, np.ndarray] = {
+        "mean_shape": model.mean_shape, "shape_modes": model.shape_modes,
+        "shape_var": model.shape_var, "triangles": model.triangles,
+        "box_template": model.box_template,
+    }
+    for i, sm in enumerate(model.scales):
+        p = f"scale{i}"
+        arrays.update(_frame_arrays(p, sm.frame))
+        arrays.update({f"{p}/basis": sm.basis, f"{p}/tex_mean": sm.tex_mean,
+                       f"{p}/tex_modes": sm.tex_modes, f"{p}/tex_var": sm.tex_var,
+                       f"{p}/q": sm.q, f"{p}/c_var": sm.c_var})
+        for k, v in sm.tables.items():
+            arrays[f"{p}/tables/{k}"] = v
+    attrs = {
+        "n_points": model.n_points, "diagonal": float(model.diagonal),
+        "channels": int(model.channels), "n_scales": len(model.scales),
+        "factors": [float(s.factor) for s in model.scales],
+        "sigmas": [float(s.sigma) for s in model.scales],
+        "ws": [float(s.ws) for s in model.scales],
+        "residual_threshold": float(model.residual_threshold),
+        "plan": model.plan, "meta": model.meta,
+    }
+    return write_artefact(path, SCHEMA, arrays, schema_version=SCHEMA_VERSION, attrs=attrs,
+                          units={"mean_shape": "unit-norm model frame",
+                                 "box_template": "face-box units"},
+                          config=config, seed=seed, inputs=inputs)
+
+
+def load_aam(path: str | Path) -> AAM:
+    """Read an ``emoreact.aam`` artefact written by :func:`save_aam`.
+
+    Raises
+    ------
+    ArtefactError
+        Missing file, wrong schema/version, or missing arrays (the message names the file).
+    """
+    art = read_artefact(path, SCHEMA, SCHEMA_VERSION)
+    a = art.attrs
+    try:
+        tri = art["triangles"].astype(np.int32)
+        scales = []
+        for i in range(int(a["n_scales"])):
+            p = f"scale{i}"
+            h, w = (int(v) for v in art[f"{p}/frame_size"])
+            frame = Frame(shape=art[f"{p}/frame_shape"], height=h, width=w, triangles=tri,
+                          pixels=art[f"{p}/frame_pixels"], weights=art[f"{p}/frame_weights"])
+            tables = {k.split("/", 2)[2]: v for k, v in art.arrays.items()
+                      if k.startswith(f"{p}/tables/")}
+            scales.append(ScaleModel(
+                factor=float(a["factors"][i]), frame=frame, sigma=float(a["sigmas"][i]),
+                basis=art[f"{p}/basis"], tex_mean=art[f"{p}/tex_mean"],
+                tex_modes=art[f"{p}/tex_modes"], tex_var=art[f"{p}/tex_var"],
+                ws=float(a["ws"][i]), q=art[f"{p}/q"], c_var=art[f"{p}/c_var"], tables=tables))
+        model = AAM(mean_shape=art["mean_shape"], shape_modes=art["shape_modes"],
+                    shape_var=art["shape_var"], triangles=tri, diagonal=float(a["diagonal"]),
+                    channels=int(a["channels"]), scales=scales, box_template=art["box_template"],
+                    residual_threshold=float(a["residual_threshold"]), plan=list(a["plan"]),
+                    meta=dict(a.get("meta") or {}))
+    except KeyError as exc:
+        raise ArtefactError(f"{art.path}: incomplete AAM artefact (missing {exc})") from None
+    return model
