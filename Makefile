@@ -32,7 +32,9 @@ reproduce: install
 	$(BIN)/emoreact --out $(OUT) train --sweep table2
 	$(BIN)/emoreact --out $(OUT) train --sweep compare
 	# [xinren]
-	# [trajectory]
+	$(BIN)/emoreact --out $(OUT) trajectory build
+	$(BIN)/emoreact --out $(OUT) trajectory export --level 5.0 --format ros
+	$(BIN)/emoreact --out $(OUT) trajectory export --level 1.0 --format csv
 	# [react]
 	# [report]
 
