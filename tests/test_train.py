@@ -291,6 +291,8 @@ def test_sweep_cells_and_tables():
     assert {len(c["settings"].hidden) for c in t1} == {1, 2, 3, 4}
     t2 = build_cells("table2", cfg)
     assert [c["key"] for c in t2][:3] == [(3, 2), (3, 20), (3, 200)] and len(t2) == 15
+    t2_long = build_cells("table2", _fast_cfg(de_generations=1000))
+    assert len(t2_long) == 16 and t2_long[-1]["key"] == (20, 1000) and t2_long[-1]["paper"] is None
     sp = _splits(n=200)
     cells = [t2[0], t2[3], t1[0]]  # NP 3 and NP 10 with 2 generations, one backprop cell
     res = run_cells(sp, cells, 2, np.random.default_rng(0), workers=1)

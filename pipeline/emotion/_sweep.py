@@ -64,7 +64,8 @@ def build_cells(sweep: str, cfg: Mapping[str, Any], *, equal_time: dict | None =
     ``table1``: hidden layers 1–4 x η 0.1–0.4, backprop with the ``table1_*`` keys (the seed's
     plain gradient descent on its norm-1 error), ``units`` per layer.
     ``table2``: DE with NP 3, 10, 20, 50, 100 x generations 2, 20, 200; every other DE key from
-    ``[train]`` (early stopping off so that each cell runs its generations).
+    ``[train]`` (early stopping off so that each cell runs its generations), plus one row beyond
+    the seed: NP ``de_population`` for ``de_generations`` generations.
     ``compare``: each method at its default settings; with ``equal_time = {"bp": s, "de": s}`` also
     DE limited to the backprop's median time and backprop (no early stop) to DE's.
     """
@@ -89,6 +90,14 @@ def build_cells(sweep: str, cfg: Mapping[str, Any], *, equal_time: dict | None =
                 cells.append({"key": (pop, gens), "label": f"NP {pop}, {gens} generations",
                               "settings": s, "paper": PAPER_TABLE2[(pop, gens)],
                               "mark": "†" if pop < 4 else ""})
+        # Beyond the seed: the default population run for [train] de_generations, to show where
+        # the seed's 200 generations sit on the convergence curve (Fig. 19).
+        long_g = int(base.de.generations)
+        if long_g > 200:
+            s = _with(base, method="de", de={"generations": long_g, "patience": 0})
+            cells.append({"key": (int(base.de.population), long_g),
+                          "label": f"NP {base.de.population}, {long_g} generations (not in seed)",
+                          "settings": s, "paper": None, "mark": ""})
     elif sweep == "compare":
         for method in ("de", "backprop", "hybrid"):
             cells.append({"key": (method, "default"), "label": f"{method} (defaults)",
@@ -234,6 +243,8 @@ def markdown_table(sweep: str, rows: list[dict]) -> str:
     lines.append("")
     lines.append(f"Mean ± std over {n} seeds on the same subject-disjoint split; Success = rounded "
                  f"prediction equals rounded label (held-out test subjects).")
+    if sweep == "compare":
+        lines.extend(_compare_verdict(rows))
     if any(r["mark"] for r in rows):
         lines.append("† NP = 3 < 4: DE/rand/1 cannot draw three donors distinct from the target; "
                      "r1, r2 are the two other members, the base r3 is drawn with replacement.")
@@ -244,9 +255,8 @@ def plot_convergence(cells: list[dict], results: list[dict], path: str | os.Path
                      generations: int = 200) -> None:
     """Seed Fig. 19: DE error against generations (median over seeds, log-scaled generations).
 
-    One line per population among the ``table2`` cells with ``generations`` generations: the
-    best training L1 error of the population (solid) and the validation MAE of that individual
-    (dashed).
+    One line per DE cell run for at least ``generations`` generations: the best training L1 error
+    of the population (solid) and the validation MAE of that individual (dashed).
     """
     import matplotlib
 
@@ -257,7 +267,7 @@ def plot_convergence(cells: list[dict], results: list[dict], path: str | os.Path
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     k = 0
     for c, cell in enumerate(cells):
-        if cell["settings"].method != "de" or cell["settings"].de.generations != generations:
+        if cell["settings"].method != "de" or cell["settings"].de.generations < generations:
             continue
         rs = [r for r in results if r["cell"] == c]
         tr = np.median(np.stack([r["curve_train"] for r in rs]), axis=0)
@@ -265,7 +275,8 @@ def plot_convergence(cells: list[dict], results: list[dict], path: str | os.Path
         g = np.arange(tr.size) + 1
         col = colours[k % len(colours)]
         k += 1
-        ax.plot(g, tr, color=col, label=f"NP {cell['settings'].de.population}{cell['mark']}")
+        ax.plot(g, tr, color=col, label=f"NP {cell['settings'].de.population}{cell['mark']}, "
+                f"{cell['settings'].de.generations} gen.")
         ax.plot(g, va, color=col, ls="--", lw=0.9)
     ax.set_xscale("log")
     ax.set_xlabel("generation + 1")
@@ -276,3 +287,27 @@ def plot_convergence(cells: list[dict], results: list[dict], path: str | os.Path
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _compare_verdict(rows: list[dict]) -> list[str]:
+    """Plain sentences: which method wins at defaults and at equal wall-clock time, by how much."""
+    by = {tuple(r["key"]): r for r in rows}
+    out = []
+    d = [by[k] for k in (("de", "default"), ("backprop", "default"), ("hybrid", "default"))
+         if k in by]
+    if len(d) >= 2:
+        d = sorted(d, key=lambda r: r["mae_mean"])
+        w, second = d[0], d[1]
+        out.append(f"At default settings {w['key'][0]} wins: MAE {w['mae_mean']:.3f} vs "
+                   f"{second['key'][0]} {second['mae_mean']:.3f} (Δ {second['mae_mean'] - w['mae_mean']:.3f}"
+                   f" levels), success {w['success_mean']:.1f} vs {second['success_mean']:.1f} %, "
+                   f"in {w['seconds_mean']:.2f} s vs {second['seconds_mean']:.2f} s per run.")
+    de, bp = by.get(("de", "default")), by.get(("backprop", "default"))
+    de_t, bp_t = by.get(("de", "bp-time")), by.get(("backprop", "de-time"))
+    if de_t and bp:
+        out.append(f"In backprop's time ({bp['seconds_mean']:.2f} s): DE MAE {de_t['mae_mean']:.3f}"
+                   f" vs backprop {bp['mae_mean']:.3f}.")
+    if bp_t and de:
+        out.append(f"In DE's time ({de['seconds_mean']:.2f} s): backprop MAE {bp_t['mae_mean']:.3f}"
+                   f" vs DE {de['mae_mean']:.3f}.")
+    return out
