@@ -1,0 +1,254 @@
+"""AAM stage (issue 3): warps, model, PCA, fitting, detection failures, features, CLI errors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from emoreact.cli.main import cli
+from emoreact.pipeline import aam
+from emoreact.pipeline.artefacts import read_artefact, write_artefact
+from emoreact.pipeline.dataset import write_dataset
+
+SMALL = {"candidates": ["poic", "aic", "sdm"], "select_faces": 12, "sdm_perturbations": 4,
+         "sdm_stages": 2, "box_max_faces": 60}
+
+
+@pytest.fixture(scope="module")
+def split(synthetic_dataset):
+    ds = synthetic_dataset
+    tr, va, te = ds.indices("train"), ds.indices("val"), ds.indices("test")
+    return ds, tr, va, te
+
+
+@pytest.fixture(scope="module")
+def model(split):
+    ds, tr, va, _ = split
+    return aam.build_aam(ds.images[tr], ds.landmarks[tr], SMALL, np.random.default_rng(0),
+                         val_images=ds.images[va], val_landmarks=ds.landmarks[va])
+
+
+def _smooth_image(h=128, w=128):
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    return (128 + 60 * np.sin(xx / 9.0) * np.cos(yy / 7.0)).astype(np.float32)
+
+
+def test_warp_round_trip(split, model):
+    ds, tr, _, _ = split
+    shape = ds.landmarks[tr[0]].astype(np.float64)
+    frame = model.scales[-1].frame
+    img = _smooth_image()
+    tex = aam.sample_texture(img, frame, shape)[:, 0]
+    back, mask = aam.warp_from_frame(tex, frame, shape, img.shape)
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    assert inner.sum() > 2000
+    err = np.abs(back[inner] - img[inner])
+    assert err.mean() < 1.5 and np.percentile(err, 99) < 8.0
+    # a real (rendered) face: the texture survives the round trip where the mesh is defined
+    face = ds.images[tr[0]].astype(np.float32)
+    tex = aam.sample_texture(face, frame, shape)[:, 0]
+    back, mask = aam.warp_from_frame(tex, frame, shape, face.shape)
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    assert np.abs(back[inner] - face[inner]).mean() < 6.0
+    # and a wrong shape does not
+    back2, m2 = aam.warp_from_frame(tex, frame, shape + [6.0, 0.0], face.shape)
+    both = inner & m2
+    assert np.abs(back2[both] - face[both]).mean() > np.abs(back[both] - face[both]).mean() + 2
+
+
+def test_pca_keeps_asked_variance():
+    rng = np.random.default_rng(1)
+    spectrum = 1.0 / (1 + np.arange(40)) ** 1.5
+    for n, D in ((60, 40), (30, 200)):
+        basis = np.linalg.qr(rng.normal(size=(D, 40)))[0]
+        X = ((rng.normal(size=(n, 40)) * np.sqrt(spectrum)) @ basis.T).astype(np.float32)
+        X -= X.mean(0)
+        total = float((X.astype(np.float64) ** 2).sum() / (n - 1))
+        for frac in (0.5, 0.9, 0.99):
+            modes, var, coeffs = aam.pca_rows(X, frac, 100)
+            assert var.sum() / total >= frac - 1e-6
+            assert var[:-1].sum() / total < frac           # the fewest modes that reach it
+            assert np.allclose(modes.T @ modes, np.eye(modes.shape[1]), atol=1e-4)
+            assert np.allclose(coeffs, X @ modes, atol=1e-3)
+        _, v_gram, _ = aam.pca_rows(X, 0.999, 100)
+        ref = np.linalg.svd(X.astype(np.float64), compute_uv=False) ** 2 / (n - 1)
+        assert np.allclose(v_gram, ref[: v_gram.size], rtol=1e-3)
+
+
+def test_shape_model_keeps_variance(split, model):
+    ds, tr, _, _ = split
+    aligned, mean = aam.generalised_procrustes(ds.landmarks[tr])
+    total = ((aligned - mean) ** 2).sum() / (len(tr) - 1)
+    kept = model.shape_var.sum() / total
+    assert kept >= 0.95 and model.shape_var[:-1].sum() / total < 0.95
+
+
+def test_combined_model_reproduces_training_faces(split):
+    ds, tr, va, _ = split
+    cfg = {**SMALL, "candidates": ["poic"], "appearance_variance": 1.0, "shape_variance": 0.999,
+           "max_shape_modes": 100, "texture_variance": 0.9999}
+    m = aam.build_aam(ds.images[tr[:40]], ds.landmarks[tr[:40]], cfg, np.random.default_rng(0))
+    sm = m.scales[-1]
+    for i in tr[:5]:
+        truth = ds.landmarks[i].astype(np.float64)
+        b_s, A, t = m.shape_params(truth)
+        face = ds.images[i].astype(np.float32)
+        k = m.diagonal / aam._fit.shape_diagonal(truth)
+        im, kx, ky = aam._fit.level_image(face, k)
+        g = aam.normalise_texture(aam.sample_texture(im, sm.frame, aam._fit._to_level(truth, kx, ky)).ravel())
+        b_g = sm.tex_modes.T @ (g - sm.tex_mean)
+        c = m.appearance_params(b_s, b_g)
+        shape, tex = m.from_appearance(c)                   # Equ. 6-7
+        back = aam.apply_similarity(A, t, shape)
+        assert aam.nme(back, truth) < 0.01                  # landmarks of a training face
+        np.testing.assert_allclose(tex, sm.tex_mean + sm.tex_modes @ b_g, atol=1e-3)
+        assert np.sqrt(np.mean((tex - g) ** 2)) < 0.05      # its texture (normalised units)
+    img, pts = m.synthesise(np.zeros(m.n_appearance))
+    assert img.dtype == np.uint8 and img.std() > 5 and pts.shape == (m.n_points, 2)
+
+
+@pytest.mark.parametrize("algorithm", ["poic", "aic", "sdm", "auto"])
+def test_fit_recovers_truth_from_small_perturbation(split, model, algorithm):
+    ds, _, _, te = split
+    rng = np.random.default_rng(7)
+    before, after = [], []
+    for i in te[:12]:
+        truth = ds.landmarks[i].astype(np.float64)
+        ang = np.deg2rad(rng.normal(0, 2))
+        R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]]) * (1 + rng.normal(0, 0.02))
+        c = truth.mean(0)
+        init = (truth - c) @ R.T + c + rng.normal(0, 2.0, 2)
+        plan = None if algorithm == "auto" else [{"algorithm": algorithm, "iterations": 20}] * 2
+        r = aam.fit_aam(model, ds.images[i], init, plan=plan)
+        before.append(aam.nme(init, truth))
+        after.append(aam.nme(r.landmarks, truth))
+        assert r.b_s.shape == (model.n_shape,) and r.c.shape == (model.n_appearance,)
+    before, after = np.array(before), np.array(after)
+    assert np.median(after) < 0.045 and np.median(after) < 0.7 * np.median(before)
+    assert np.mean(after < before) >= 0.75
+
+
+def test_residual_flags_failed_fits(split, model):
+    ds, _, _, te = split
+    i = te[0]
+    truth = ds.landmarks[i].astype(np.float64)
+    good = aam.texture_residual(model, ds.images[i], truth)
+    bad = aam.texture_residual(model, ds.images[i], truth * 0.6 + 20)
+    assert good <= model.residual_threshold < bad
+
+
+def test_save_load_round_trip(tmp_path, split, model):
+    ds, _, _, te = split
+    p = aam.save_aam(tmp_path / "aam.h5", model)
+    m2 = aam.load_aam(p)
+    init = ds.landmarks[te[1]].astype(np.float64) + 3.0
+    r1 = aam.fit_aam(model, ds.images[te[1]], init)
+    r2 = aam.fit_aam(m2, ds.images[te[1]], init)
+    assert m2.plan == model.plan
+    np.testing.assert_allclose(r1.landmarks, r2.landmarks, atol=1e-4)
+    np.testing.assert_allclose(r1.c, r2.c, atol=1e-4)
+
+
+def test_detection_and_tracking(split, model):
+    ds, _, _, te = split
+    assert aam.detect_faces(np.full((128, 128), 120, np.uint8)).shape == (0, 4)
+    img = ds.images[te[2]]
+    boxes = aam.detect_faces(img)
+    assert boxes.shape[1] == 4 and len(boxes) >= 1
+    init = aam.init_shape_from_box(model, boxes[0])
+    assert aam.nme(init, ds.landmarks[te[2]]) < 0.25
+    tr = aam.AAMTracker(model, {})
+    assert tr.update(np.full((128, 128), 90, np.uint8)) is None
+    results = []
+    for dx in (0, 1, 2, 3):
+        frame = np.roll(img, dx, axis=1)
+        results.append(tr.update(frame))
+    assert all(r is not None for r in results)
+    assert tr.detections == 2                            # the blank frame, then the first face only
+    truth = ds.landmarks[te[2]] + [3, 0]
+    assert aam.nme(results[-1].landmarks, truth) < 0.06
+
+
+def test_shape_features_invariant_and_meaningful(split):
+    ds, tr, _, _ = split
+    L = ds.landmarks[tr[:6]].astype(np.float64)
+    f0, names = aam.shape_features(L)
+    assert f0.shape == (6, len(names)) and np.isfinite(f0).all()
+    ang = np.deg2rad(17)
+    R = 1.7 * np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    f1, _ = aam.shape_features(L @ R.T + [30, -12])
+    np.testing.assert_allclose(f0, f1, atol=1e-4)
+    smile = L.copy()
+    smile[:, [48, 54], 1] -= 4.0                          # mouth corners up (image y down)
+    f2, _ = aam.shape_features(smile)
+    j = names.index("mouth_corner_height")
+    assert (f2[:, j] > f0[:, j] + 0.02).all()
+    L[2] = np.nan
+    f3, _ = aam.shape_features(L)
+    assert np.isnan(f3[2]).all() and np.isfinite(f3[[0, 1, 3]]).all()
+
+
+def _small_config(tmp_path):
+    p = tmp_path / "small.toml"
+    p.write_text("[fit_aam]\ncandidates = [\"poic\", \"sdm\"]\nselect_faces = 10\n"
+                 "sdm_perturbations = 3\nsdm_stages = 2\nbox_max_faces = 40\noverlay_faces = 6\n")
+    return p
+
+
+def test_cli_writes_features_and_reports_no_face(tmp_path, synthetic_dataset):
+    ds = synthetic_dataset
+    te = ds.indices("test")
+    images = ds.images.copy()
+    images[te[0]] = 127                                    # no face in this one
+    ds2 = dataclasses.replace(ds, images=images)
+    out = tmp_path / "out"
+    write_dataset(out / "dataset.h5", ds2, config={"prepare": {}}, seed=0)
+    runner = CliRunner()
+    res = runner.invoke(cli, ["--out", str(out), "--config", str(_small_config(tmp_path)), "fit-aam"])
+    assert res.exit_code == 0, res.output
+    assert "no face found in" in res.output
+    f = read_artefact(out / "features.h5", "emoreact.features")
+    n = ds.n
+    for name, shape in (("landmarks", (n, 68, 2)), ("residual", (n,)), ("converged", (n,)),
+                        ("detected", (n,)), ("iterations", (n,)), ("time_ms", (n,)),
+                        ("level", (n,)), ("label", (n,)), ("subject", (n,)), ("split", (n,))):
+        assert f[name].shape == shape, name
+    assert f["features"].shape[0] == n and len(f.attrs["feature_names"]) == f["features"].shape[1]
+    assert f["b_s"].shape[0] == n and f["c"].shape[0] == n
+    assert not f["detected"][te[0]] and np.isnan(f["features"][te[0]]).all()
+    ok = f["detected"]
+    assert ok.sum() >= 0.8 * n and np.isfinite(f["features"][ok]).all()
+    assert np.nanmedian(f["nme"][ok]) < 0.06
+    assert (out / "aam.h5").exists() and (out / "aam_model.png").exists() and (out / "aam_fits.png").exists()
+    np.testing.assert_array_equal(f["split"], ds.split)
+    # rerun: current, skipped; --model on other data fits without rebuilding
+    res = runner.invoke(cli, ["--out", str(out), "--config", str(_small_config(tmp_path)), "fit-aam"])
+    assert res.exit_code == 0 and "is current" in res.output
+    other = tmp_path / "other"
+    write_dataset(other / "dataset.h5", ds.select(te), config={"prepare": {}}, seed=0)
+    before = (out / "aam.h5").stat().st_mtime_ns
+    res = runner.invoke(cli, ["--out", str(out), "fit-aam", "--model", str(out / "aam.h5"),
+                              "--data", str(other / "dataset.h5")])
+    assert res.exit_code == 0, res.output
+    assert read_artefact(other / "features.h5", "emoreact.features")["landmarks"].shape[0] == len(te)
+    assert (out / "aam.h5").stat().st_mtime_ns == before
+
+
+def test_cli_one_line_errors(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(cli, ["--out", str(tmp_path / "empty"), "fit-aam"])
+    assert res.exit_code == 1
+    assert res.output.strip().count("\n") == 0 and "no such data set" in res.output
+    bad = write_artefact(tmp_path / "dataset.h5", "emoreact.model", {"x": np.zeros(3)})
+    res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam"])
+    assert res.exit_code == 1 and res.output.strip().count("\n") == 0
+    assert "expected schema 'emoreact.dataset'" in res.output and "Traceback" not in res.output
+    res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam", "--model", str(tmp_path / "none.h5"),
+                              "--data", str(bad)])
+    assert res.exit_code == 1 and res.output.strip().count("\n") == 0
+    res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam", "--scales", "1.0,0.5"])
+    assert res.exit_code == 1 and res.output.strip().count("\n") == 0
