@@ -1,0 +1,129 @@
+"""``emoreact prepare``: make ``dataset.h5`` — synthetic faces (default) or a real data set.
+
+    emoreact prepare                         # synthetic faces -> <out>/dataset.h5 + contact sheet
+    emoreact prepare --source pts DIR        # images + iBUG .pts files
+    emoreact prepare --source cmu DIR        # CMU Face Images (PGM, no landmarks)
+    emoreact prepare --source imm DIR        # IMM face database (.asf, 58 points)
+    emoreact prepare video OUT.mp4           # one synthetic person following a level schedule
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..pipeline.artefacts import is_current
+from ..pipeline.dataset import SCHEMA, SPLITS, write_dataset
+from ..pipeline.errors import ConfigError
+from ._context import RunContext
+
+DATASET = "dataset.h5"
+SHEET = "dataset_contact_sheet.png"
+
+
+@click.group(invoke_without_command=True)
+@click.option("--source", nargs=2, type=(click.Choice(["pts", "cmu", "imm"]), click.Path()),
+              default=None, metavar="KIND DIR",
+              help="Import a real data set instead: pts (images + iBUG .pts), cmu (CMU Face "
+                   "Images PGMs) or imm (IMM .asf), from folder DIR.")
+@click.option("--subjects", type=int, default=None, help="Synthetic people [prepare] subjects.")
+@click.option("--per-subject", "images_per_subject", type=int, default=None,
+              help="Synthetic images per person [prepare] images_per_subject.")
+@click.option("--size", "image_size", type=int, default=None,
+              help="Image side in px [prepare] image_size (crop size for pts/imm imports).")
+@click.option("--color/--gray", "color", default=None, help="BGR colour or grey images.")
+@click.option("--cmu-scale", type=click.Choice(["1", "2", "4"]), default=None,
+              help="CMU: which scale to import (default the finest present).")
+@click.option("--force", is_flag=True, help="Rebuild even if dataset.h5 is current.")
+@click.pass_context
+def prepare(cctx: click.Context, source, subjects, images_per_subject, image_size, color,
+            cmu_scale, force) -> None:
+    """Make <out>/dataset.h5: synthetic faces (default) or import real ones (--source)."""
+    if cctx.invoked_subcommand is not None:
+        if source is not None:
+            raise click.UsageError("--source does not apply to 'prepare video'")
+        return
+    ctx: RunContext = cctx.obj
+    cfg = ctx.stage_config("prepare", {"subjects": subjects, "images_per_subject": images_per_subject,
+                                       "image_size": image_size, "color": color})
+    for key in ("subjects", "images_per_subject", "image_size"):
+        if int(cfg[key]) < 1:
+            raise ConfigError(f"--{key.replace('_', '-')} must be at least 1, got {cfg[key]}")
+    out = ctx.path(DATASET)
+    if source is None:
+        _synthetic(ctx, cfg, out, force)
+    else:
+        _import(ctx, cfg, out, source, cmu_scale)
+
+
+def _summary(ds) -> str:
+    counts = [len(np.unique(ds.subject[ds.split == k])) for k in range(len(SPLITS))]
+    h, w = ds.image_size
+    return (f"{ds.n} faces {w}x{h} {'colour' if ds.is_color else 'grey'}, "
+            f"{len(np.unique(ds.subject))} subjects: "
+            + " / ".join(f"{c} {s}" for c, s in zip(counts, SPLITS)))
+
+
+def _synthetic(ctx: RunContext, cfg: dict, out: Path, force: bool) -> None:
+    from ..pipeline.faces import contact_sheet, render_dataset
+
+    config = {"prepare": cfg}
+    sheet = ctx.path(SHEET)
+    if not force and is_current(out, SCHEMA, config, seed=ctx.seed) and \
+            (sheet.exists() or not int(cfg["contact_sheet"])):
+        ctx.echo(f"prepare: {out} is current (same config and seed); use --force to rebuild")
+        return
+    ds = render_dataset(cfg, ctx.rng(1), progress=ctx.progress)
+    write_dataset(out, ds, config=config, seed=ctx.seed)
+    msg = f"prepare: wrote {out} ({_summary(ds)})"
+    if int(cfg["contact_sheet"]) > 0:
+        contact_sheet(ds, sheet, n=int(cfg["contact_sheet"]))
+        msg += f" and {sheet}"
+    ctx.echo(msg)
+
+
+def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale) -> None:
+    from ..pipeline.faces import contact_sheet
+    from ..pipeline.importers import import_dataset
+
+    kind, folder = source
+    ds = import_dataset(kind, folder, ctx.rng(1), size=int(cfg["image_size"]),
+                        color=bool(cfg["color"]), progress=ctx.progress,
+                        cmu_scale=None if cmu_scale is None else int(cmu_scale))
+    config = {"prepare": cfg, "source": {"kind": kind, "folder": str(folder)}}
+    write_dataset(out, ds, config=config, seed=ctx.seed)
+    msg = f"prepare: imported {kind} from {folder} -> {out} ({_summary(ds)})"
+    if int(cfg["contact_sheet"]) > 0:
+        sheet = contact_sheet(ds, ctx.path(SHEET), n=int(cfg["contact_sheet"]))
+        msg += f" and {sheet}"
+    ctx.echo(msg)
+
+
+@prepare.command("video")
+@click.argument("output", type=click.Path(dir_okay=False))
+@click.option("--schedule", default=None, metavar="T:LEVEL,...",
+              help="Level keyframes, seconds:level (default [prepare] video_schedule: "
+                   "neutral -> very sad -> neutral -> very happy -> neutral).")
+@click.option("--fps", type=float, default=None, help="Frame rate [prepare] video_fps.")
+@click.option("--width", type=int, default=None, help="Frame width [prepare] video_width.")
+@click.option("--height", type=int, default=None, help="Frame height [prepare] video_height.")
+@click.option("--force", is_flag=True, help="Render even if the video and its truth are current.")
+@click.pass_obj
+def video(ctx: RunContext, output, schedule, fps, width, height, force) -> None:
+    """Render OUTPUT (mp4) of one synthetic person and its per-frame truth OUTPUT.h5."""
+    from ..pipeline.faces import TRUTH_SCHEMA, render_video
+
+    cfg = ctx.stage_config("prepare", {"video_schedule": schedule, "video_fps": fps,
+                                       "video_width": width, "video_height": height})
+    path = Path(output)
+    truth = path.with_suffix(".h5")
+    config = {"prepare": {k: v for k, v in cfg.items()}}
+    if not force and path.is_file() and is_current(truth, TRUTH_SCHEMA, config, seed=ctx.seed):
+        ctx.echo(f"prepare video: {path} is current (same config and seed); use --force to rebuild")
+        return
+    res = render_video(path, cfg, ctx.rng(2), truth_path=truth, seed=ctx.seed,
+                       progress=ctx.progress)
+    ctx.echo(f"prepare video: wrote {res['video']} ({res['n_frames']} frames at {res['fps']:g} fps, "
+             f"levels {res['level'].min():.1f}..{res['level'].max():.1f}) and truth {res['truth']}")

@@ -1,0 +1,264 @@
+"""Synthetic data sets and landmark sequences: who, which expression, which scene.
+
+The mix (``[prepare]``): per subject, ``round(other_fraction * n)`` images show one of the four
+other classes (angry, surprised, fearful, disgusted, cycled from a random start, intensity
+U(0.55, 1)), level NaN; the rest lie on the sad..happy continuum with levels stratified-uniform on
+[1, 5] (so every subject covers the whole range), labelled sad (< 2.5), neutral ([2.5, 3.5]) or
+happy (> 3.5). With the default 0.25 and 30 images: 22-23 continuum images and 7-8 others per
+subject, so roughly 26 % sad, 19 % neutral, 30 % happy and 6 % each other class overall.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+
+from ..dataset import EXPRESSIONS, FaceDataset, subject_split
+from ..errors import ConfigError
+from ._expression import OTHER_EXPRESSIONS, apply_controls, expression_controls, level_controls
+from ._render import Identity, Scene, draw_background, make_identity, project, render_face
+from ._shape import load_shape_model
+
+__all__ = ["DEFAULTS", "level_label", "render_dataset", "sample_scene", "expression_landmarks",
+           "level_landmarks", "face_box", "render_one"]
+
+#: Generator settings used when a key is missing from the ``[prepare]`` section.
+DEFAULTS: dict[str, Any] = {
+    "subjects": 40,
+    "images_per_subject": 30,
+    "image_size": 128,
+    "color": False,
+    "other_fraction": 0.25,
+    "split": [0.7, 0.1, 0.2],
+    "glasses_fraction": 0.15,
+    "sunglasses_fraction": 0.1,
+    "max_pose_deg": 15.0,
+    "pose_sd_deg": 6.0,
+    "iod_fraction": 0.22,
+    "scale_jitter": 0.08,
+    "shift_jitter": 0.04,
+    "clutter": 8,
+    "blur_max": 1.2,
+    "noise_max": 6.0,
+    "light_strength_max": 0.6,
+}
+
+
+def _cfg(cfg: dict | None) -> dict[str, Any]:
+    out = dict(DEFAULTS)
+    out.update({k: v for k, v in (cfg or {}).items() if k in DEFAULTS})
+    if int(out["subjects"]) < 1 or int(out["images_per_subject"]) < 1:
+        raise ConfigError("prepare: subjects and images_per_subject must be at least 1")
+    if not 32 <= int(out["image_size"]) <= 1024:
+        raise ConfigError(f"prepare: image_size must be 32..1024, got {out['image_size']}")
+    if not 0.0 <= float(out["other_fraction"]) <= 1.0:
+        raise ConfigError(f"prepare: other_fraction must be in [0, 1], got {out['other_fraction']}")
+    if not 0.0 <= float(out["max_pose_deg"]) <= 45.0:
+        raise ConfigError(f"prepare: max_pose_deg must be in [0, 45], got {out['max_pose_deg']}")
+    return out
+
+
+def level_label(level: np.ndarray) -> np.ndarray:
+    """7-class id (:data:`EXPRESSIONS`) of continuum levels: sad < 2.5 <= neutral <= 3.5 < happy."""
+    level = np.asarray(level, dtype=float)
+    return np.where(level < 2.5, EXPRESSIONS.index("sad"),
+                    np.where(level > 3.5, EXPRESSIONS.index("happy"),
+                             EXPRESSIONS.index("neutral"))).astype(np.int8)
+
+
+def sample_scene(rng: np.random.Generator, cfg: dict, size: tuple[int, int],
+                 iod: float | None = None) -> Scene:
+    """Random per-image conditions (pose, placement, light, blur, noise, sunglasses)."""
+    h, w = size
+    m, sd = float(cfg["max_pose_deg"]), float(cfg["pose_sd_deg"])
+    pose = np.clip(rng.normal(0.0, sd, 3), -m, m)
+    base = float(cfg["iod_fraction"]) * min(h, w) if iod is None else iod
+    sj, tj = float(cfg["scale_jitter"]), float(cfg["shift_jitter"])
+    centre = np.array([w / 2, h / 2 + 0.03 * h]) + rng.uniform(-tj, tj, 2) * min(h, w)
+    light = np.array([rng.uniform(-0.7, 0.7), rng.uniform(-0.6, 0.4), 1.0])
+    return Scene(pose=pose, centre=centre, iod=base * rng.uniform(1 - sj, 1 + sj),
+                 light=light / np.linalg.norm(light),
+                 light_strength=rng.uniform(0.0, float(cfg["light_strength_max"])),
+                 ambient=rng.uniform(0.85, 1.1), blur=rng.uniform(0.2, float(cfg["blur_max"])),
+                 noise=rng.uniform(0.5, float(cfg["noise_max"])),
+                 sunglasses=bool(rng.uniform() < float(cfg["sunglasses_fraction"])),
+                 gaze=rng.uniform(-0.03, 0.03, 2))
+
+
+def face_box(landmarks: np.ndarray) -> np.ndarray:
+    """Face box (x, y, w, h) of landmark sets (..., 68, 2): their bounding box (brows to chin)."""
+    lo, hi = landmarks.min(axis=-2), landmarks.max(axis=-2)
+    return np.concatenate([lo, hi - lo], axis=-1).astype(np.float32)
+
+
+def _plan(n: int, rng: np.random.Generator, other_fraction: float):
+    """Per-image (expression name or None, level or intensity) for one subject."""
+    n_other = int(round(other_fraction * n))
+    k = n - n_other
+    start = int(rng.integers(len(OTHER_EXPRESSIONS)))
+    kinds = [OTHER_EXPRESSIONS[(start + i) % len(OTHER_EXPRESSIONS)] for i in range(n_other)]
+    levels = 1.0 + 4.0 * (rng.permutation(k) + rng.uniform(size=k)) / max(k, 1)
+    plan = [(None, float(v)) for v in levels] + [(e, float(rng.uniform(0.55, 1.0))) for e in kinds]
+    order = rng.permutation(n)
+    return [plan[i] for i in order]
+
+
+def render_one(ident: Identity, expression: str | None, value: float, scene: Scene,
+               size: tuple[int, int], background: np.ndarray, rng: np.random.Generator,
+               color: bool = False, clean: bool = False):
+    """Render one image of ``ident``: ``expression`` None means ``value`` is a level 1..5,
+    otherwise ``value`` is that expression's intensity 0..1. Returns (image, landmarks (68, 2))."""
+    ex = ident.expressiveness
+    if expression is None:
+        c = level_controls(np.array([value]), ex)
+        happy = max(0.0, (value - 3.0) / 2.0)
+    else:
+        c = expression_controls(expression, np.array([value]), ex)
+        happy = value if expression == "happy" else 0.0
+    shape = apply_controls(ident.neutral, {k: float(v[0]) for k, v in c.items()}, ex.asymmetry)
+    return render_face(ident, shape, scene, size, background, rng, color=color, clean=clean,
+                       happy=happy)
+
+
+def render_dataset(cfg: dict | None, rng: np.random.Generator,
+                   progress: Callable[..., Iterable] | None = None) -> FaceDataset:
+    """Render the synthetic face data set.
+
+    Parameters
+    ----------
+    cfg : dict
+        The ``[prepare]`` section (missing keys take :data:`DEFAULTS`).
+    rng : numpy.random.Generator
+        The one source of randomness: subject seeds and the split come from it; each subject's
+        images come from a stream keyed by its seed, so a person looks the same whatever the
+        number of subjects.
+    progress : callable, optional
+        ``progress(iterable, total=..., desc=..., unit=...)`` wrapper (e.g. ``RunContext.progress``).
+
+    Returns
+    -------
+    FaceDataset
+        ``n = subjects * images_per_subject`` rows; landmarks ``(n, 68, 2)`` exact; level NaN for
+        the non-continuum classes; the face box is the landmarks' bounding box.
+    """
+    cfg = _cfg(cfg)
+    n_sub, per = int(cfg["subjects"]), int(cfg["images_per_subject"])
+    size = (int(cfg["image_size"]),) * 2
+    color = bool(cfg["color"])
+    model = load_shape_model()
+    seeds = rng.integers(0, 2**31 - 1, size=n_sub)
+    n = n_sub * per
+    images = np.empty((n, *size, 3) if color else (n, *size), np.uint8)
+    lms = np.empty((n, 68, 2), np.float32)
+    level = np.full(n, np.nan, np.float32)
+    label = np.empty(n, np.int8)
+    pose = np.empty((n, 3), np.float32)
+    glasses = np.empty(n, np.int8)
+    subject = np.repeat(np.arange(n_sub, dtype=np.int32), per)
+    names = []
+    it = range(n_sub)
+    if progress is not None:
+        it = progress(it, total=n_sub, desc="prepare", unit="subject")
+    for s in it:
+        ident = make_identity(int(seeds[s]), model, float(cfg["glasses_fraction"]))
+        srng = np.random.default_rng([int(seeds[s]), 1])
+        for j, (expr, value) in enumerate(_plan(per, srng, float(cfg["other_fraction"]))):
+            i = s * per + j
+            scene = sample_scene(srng, cfg, size)
+            bg = draw_background(*size, srng, int(cfg["clutter"]), color)
+            images[i], lms[i] = render_one(ident, expr, value, scene, size, bg, srng, color)
+            if expr is None:
+                level[i] = value
+                label[i] = level_label(value)
+            else:
+                label[i] = EXPRESSIONS.index(expr)
+            pose[i] = scene.pose
+            glasses[i] = 2 if scene.sunglasses else ident.glasses
+            names.append(f"synthetic/s{s:03d}/{j:03d}")
+    split = subject_split(subject, rng, tuple(float(f) for f in cfg["split"]))
+    return FaceDataset(
+        images=images, landmarks=lms, has_landmarks=np.ones(n, bool), level=level, label=label,
+        subject=subject, split=split, pose=pose, glasses=glasses, box=face_box(lms),
+        names=np.array(names), markup="ibug68", source="synthetic",
+        attrs={"generator": "emoreact.pipeline.faces", "subject_seeds": seeds.tolist(),
+               "box": "landmark bounding box", "level_nan": "non-continuum classes",
+               "mix": {"other_fraction": float(cfg["other_fraction"]),
+                       "others": list(OTHER_EXPRESSIONS)}},
+    )
+
+
+def _sequence(controls: dict[str, np.ndarray], ident: Identity, rng: np.random.Generator,
+              image_size: int, jitter: float, pose: np.ndarray | None) -> np.ndarray:
+    model = load_shape_model()
+    t = len(next(iter(controls.values())))
+    out = np.empty((t, 68, 2), np.float32)
+    iod = DEFAULTS["iod_fraction"] * image_size
+    for i in range(t):
+        shape = apply_controls(ident.neutral, {k: float(v[i]) for k, v in controls.items()},
+                               ident.expressiveness.asymmetry)
+        if jitter > 0:
+            shape = shape + rng.normal(0.0, jitter, shape.shape)
+        p = np.zeros(3) if pose is None else np.asarray(pose, dtype=float)[i]
+        scene = Scene(pose=p, centre=np.array([image_size / 2, image_size / 2]), iod=iod,
+                      light=np.array([0, 0, 1.0]), light_strength=0, ambient=1, blur=0, noise=0)
+        out[i] = project(shape, model.depth, scene)
+    return out
+
+
+def expression_landmarks(expression: str, intensity: np.ndarray, rng: np.random.Generator,
+                         subject_seed: int = 0, image_size: int = 128, jitter: float = 0.0,
+                         pose: np.ndarray | None = None) -> np.ndarray:
+    """68-point landmark sequence of one person showing one expression (no rendering).
+
+    Parameters
+    ----------
+    expression : str
+        ``"happy"``, ``"sad"``, ``"neutral"``, ``"angry"``, ``"surprised"``, ``"fearful"`` or
+        ``"disgusted"``.
+    intensity : ndarray, shape (T,)
+        In [0, 1] (0 = that person's neutral face).
+    rng : numpy.random.Generator
+        Only used for ``jitter``.
+    subject_seed : int
+        The person (same as the data set's ``attrs["subject_seeds"]`` entries).
+    image_size : int
+        Frontal face centred in a square of this size, IOD = 0.22 * image_size.
+    jitter : float
+        Per-point Gaussian noise, IOD units (default none).
+    pose : ndarray, shape (T, 3), optional
+        Yaw, pitch, roll in degrees per frame (default frontal).
+
+    Returns
+    -------
+    ndarray, shape (T, 68, 2), float32
+        Pixels, x then y.
+    """
+    ident = make_identity(subject_seed)
+    c = expression_controls(expression, np.atleast_1d(intensity), ident.expressiveness)
+    return _sequence(c, ident, rng, image_size, jitter, pose)
+
+
+def level_landmarks(levels: np.ndarray, rng: np.random.Generator, subject_seed: int = 0,
+                    image_size: int = 128, jitter: float = 0.0,
+                    pose: np.ndarray | None = None) -> np.ndarray:
+    """68-point landmark sequence of one person following emotion levels (no rendering).
+
+    Parameters
+    ----------
+    levels : ndarray, shape (T,)
+        In [1, 5].
+    rng, subject_seed, image_size, jitter, pose
+        As in :func:`expression_landmarks`.
+
+    Returns
+    -------
+    ndarray, shape (T, 68, 2), float32
+    """
+    levels = np.atleast_1d(np.asarray(levels, dtype=float))
+    if not np.isfinite(levels).all() or levels.min() < 1 or levels.max() > 5:
+        raise ConfigError("levels must be finite and within [1, 5]")
+    ident = make_identity(subject_seed)
+    return _sequence(level_controls(levels, ident.expressiveness), ident, rng, image_size,
+                     jitter, pose)
