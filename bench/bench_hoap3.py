@@ -56,13 +56,17 @@ def toppra_peer(plan, limits, model, cfg) -> dict:
     """Minimum time of the same gesture by toppra, run in the peers venv."""
     venv = HERE / ".peers" / "toppra"
     py = venv / "bin" / "python"
-    if not py.exists():
-        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    if not (venv / ".ready").exists():
+        if not py.exists():
+            subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
         site = subprocess.run([str(py), "-c", "import site; print(site.getsitepackages()[0])"],
                               check=True, capture_output=True, text=True).stdout.strip()
         main_site = [p for p in sys.path if p.endswith("site-packages")][0]
-        Path(site, "_emoreact_main.pth").write_text(main_site + "\n")
+        # addsitedir also runs the main venv's .pth files (Pinocchio's cmeel prefix needs them)
+        Path(site, "_emoreact_main.pth").write_text(
+            f"import site; site.addsitedir({main_site!r})\n")
         subprocess.run([str(py), "-m", "pip", "install", "-q", "toppra==0.6.*"], check=True)
+        (venv / ".ready").write_text("ok\n")
     payload = {"s": plan.s.tolist(), "q": plan.q.tolist(), "vmax": limits.velocity.tolist(),
                "tmax": limits.torque_peak.tolist(), "urdf": str(model.name)}
     code = r'''

@@ -49,17 +49,20 @@ def trajectory() -> None:
                    "(default: fail with the violation).")
 @click.option("--torque-scale", type=float, default=None,
               help="Multiply the torque ratings (e.g. 0.2 to see the failure path).")
+@click.option("--velocity-scale", type=float, default=None,
+              help="Multiply the (estimated 4.76 rad/s) velocity limit, e.g. 0.6 to see retiming.")
 @click.option("--null-space-gain", type=float, default=None, help="k_l of Equ. 22 (0 disables).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG figures.")
 @click.option("--force", is_flag=True, help="Rebuild even if the artefact is up to date.")
 @click.pass_obj
 def build(ctx: RunContext, output_path, happy_csv, sad_csv, level_step, rate_hz, retime,
-          torque_scale, null_space_gain, no_plots, force) -> None:
+          torque_scale, velocity_scale, null_space_gain, no_plots, force) -> None:
     """Build <out>/trajectories.h5: verified trajectories for levels 1.0 ... 5.0, and plots."""
     h = _hoap3()
     cfg = ctx.stage_config("trajectory", {
         "happy_csv": happy_csv, "sad_csv": sad_csv, "level_step": level_step, "rate_hz": rate_hz,
-        "retime": retime, "torque_scale": torque_scale, "null_space_gain": null_space_gain})
+        "retime": retime, "torque_scale": torque_scale, "velocity_scale": velocity_scale,
+        "null_space_gain": null_space_gain})
     out = Path(output_path) if output_path else ctx.path(_ARTEFACT)
     inputs = [p for p in (cfg["happy_csv"], cfg["sad_csv"], cfg["urdf"]) if p]
     for p in inputs:

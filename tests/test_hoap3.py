@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import csv
 import json
 import math
@@ -421,3 +420,20 @@ def test_cli_one_line_errors(tmp_path):
         assert len(lines) == 1 and lines[0].startswith("emoreact: error:") and needle in lines[0], \
             (args, r.output)
     assert not (out / "trajectories.h5").exists()
+
+
+def test_cli_retime_reports_change(tmp_path):
+    out = tmp_path / "o"
+    args = ["--out", str(out), "trajectory", "build", "--level-step", "0.5", "--no-plots",
+            "--velocity-scale", "0.6"]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 1 and "LimitViolation" not in r.output and "--retime" in r.output
+    r = CliRunner().invoke(cli, [*args, "--retime"])
+    assert r.exit_code == 0, r.output
+    assert "retimed" in r.output and "-> " in r.output
+    lib = h.load_library(out / "trajectories.h5")
+    assert lib.ok.all() and lib.retimed.any()
+    fast = lib.retimed
+    assert (lib.duration[fast] > lib.nominal_duration[fast]).all()
+    np.testing.assert_allclose(lib.duration[~fast], lib.nominal_duration[~fast])
+    assert lib.kind[fast].tolist()[-1] == "happy" and lib.levels[fast][-1] == 5.0

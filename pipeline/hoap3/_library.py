@@ -15,9 +15,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..artefacts import read_artefact
-from ..errors import ArtefactError, ConfigError, InputError, LimitViolation
+from ..errors import ArtefactError, ConfigError, InputError
 from ._gesture import GesturePlan, Trajectory, gesture_for_level, level_grid, rest_trajectory
-from ._robot import Limits, joint_names, joint_limits, load_robot
+from ._robot import Limits, load_robot
 from ._verify import CHECKS, fastest_duration, verify_trajectory
 
 __all__ = [
