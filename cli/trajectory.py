@@ -102,7 +102,7 @@ def build(ctx: RunContext, output_path, happy_csv, sad_csv, level_step, rate_hz,
     write_artefact(out, h.SCHEMA, arrays, attrs=attrs, units=units, config=full, seed=ctx.seed,
                    inputs=[input_record(p) for p in inputs])
     if not no_plots:
-        _plots(h, ctx, out.parent, model, limits, trajs, demos, inter, cfg)
+        _plots(h, ctx, out.parent, model, limits, trajs, demos, inter, plans, cfg)
     worst = min(trajs, key=lambda t: float(np.min(t.report.margins["torque_peak"])))
     tp = float(np.min(worst.report.margins["torque_peak"]))
     msg = (f"wrote {out}: {len(trajs)} levels, all within limits; smallest peak-torque margin "
@@ -114,7 +114,7 @@ def build(ctx: RunContext, output_path, happy_csv, sad_csv, level_step, rate_hz,
     ctx.echo(msg)
 
 
-def _plots(h, ctx, folder: Path, model, limits, trajs, demos, inter, cfg) -> None:
+def _plots(h, ctx, folder: Path, model, limits, trajs, demos, inter, plans, cfg) -> None:
     from ..pipeline.hoap3 import _plots as P
 
     plots = folder / "plots"
@@ -135,6 +135,12 @@ def _plots(h, ctx, folder: Path, model, limits, trajs, demos, inter, cfg) -> Non
     fastest = min((t for t in trajs if t.kind != "rest"), key=lambda t: t.duration, default=None)
     if fastest is not None:
         P.plot_torques(fastest, names, limits, "left", plots / "trajectory_torques_left.png")
+    ex_s = float(cfg["plot_exaggerated_s"])
+    if "happy" in plans and ex_s > 0:  # seed Fig. 13 shows "an exaggerated motion"
+        ex = plans["happy"].sample(ex_s, float(cfg["rate_hz"]), level=5.0)
+        rep = h.verify_trajectory(model, limits, ex)
+        P.plot_torques(ex, names, limits, "left", plots / "trajectory_torques_exaggerated.png",
+                       note=" (exaggerated" + ("" if rep.ok else ": fails the checks") + ")")
     P.plot_stick(model, shown, plots / "trajectory_stick.png")
     for kind, demo in demos.items():
         P.plot_demo(demo.t, demo.tags, inter[kind]["filtered"], demo.truth, kind,

@@ -44,7 +44,8 @@ def plot_arm_joints(trajs: list[Trajectory], names: list[str], side: str, path: 
     return path
 
 
-def plot_torques(tr: Trajectory, names: list[str], limits: Limits, side: str, path: Path) -> Path:
+def plot_torques(tr: Trajectory, names: list[str], limits: Limits, side: str, path: Path,
+                 note: str = "") -> Path:
     """RNEA torques of one arm against the peak and average ratings (seed Fig. 13)."""
     plt = _plt()
     fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
@@ -62,7 +63,7 @@ def plot_torques(tr: Trajectory, names: list[str], limits: Limits, side: str, pa
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=4)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle(f"Torques of the {side} arm, {tr.kind} gesture in {tr.duration:.2f} s")
+    fig.suptitle(f"Torques of the {side} arm, {tr.kind} gesture in {tr.duration:.2f} s{note}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
