@@ -215,6 +215,7 @@ def test_null_space_keeps_away_from_limits_same_hand_path(robot, demos, cfg):
     ha, hb = hands(runs[0.0]), hands(runs[20.0])
     assert np.abs(runs[0.0] - runs[20.0]).max() > math.radians(10)  # different joints ...
     assert np.linalg.norm(ha - hb, axis=1).max() < 0.004              # ... same hand path
+    assert np.median(np.linalg.norm(hb - x, axis=1)) < 0.003          # ... the scaled teacher's
     with pytest.raises(ConfigError):
         h.retarget_arm(model, limits, "left", d.t, x, xd, start, null_gain=-1.0)
 
