@@ -275,6 +275,15 @@ def test_torques_match_independent_checks(robot, plans):
     col = limits.names.index("l_elbow")
     assert h.inverse_dynamics(model, np.zeros((1, 10)), np.zeros((1, 10)), np.zeros((1, 10)))[0, col] \
         == pytest.approx(-0.216 * 9.81 * 0.0664766, rel=1e-6)
+    # whole arm horizontal: shoulder pitch carries every link's m g times its CoG's reach ([S]
+    # LARM1-4; the yaw link's DH frame is at the elbow, 0.111 m out); facts: about 0.69 N m
+    reach = {0.210: -3.64197e-5, 0.234: 0.0463619, 0.1965: 0.111 - 0.00270991,
+             0.216: 0.111 + 0.0664766}
+    col = limits.names.index("l_shoulder_pitch")
+    zero1 = np.zeros((1, 10))
+    tau0 = h.inverse_dynamics(model, zero1, zero1, zero1)[0]
+    assert tau0[col] == pytest.approx(-9.81 * sum(m * x for m, x in reach.items()), rel=1e-6)
+    assert abs(tau0[col]) == pytest.approx(0.69, abs=0.01)
     tr = plans["happy"][0].sample(4.0, 200.0)
     ref = np.array([pin.rnea(model, d, *x).copy() for x in zip(tr.q, tr.qd, tr.qdd)])
     np.testing.assert_allclose(h.inverse_dynamics(model, tr.q, tr.qd, tr.qdd), ref, atol=1e-12)

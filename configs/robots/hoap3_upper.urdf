@@ -67,8 +67,8 @@
     <rating average="1.5" peak="3"/>
   </joint>
   <link name="l_shoulder_yaw_link">
-    <inertial> <!-- [S] line 217 (LARM3) -->
-      <origin xyz="-0.00270991 0.00160227 -0.00209019" rpy="0 0 0"/>
+    <inertial> <!-- [S] line 217 (LARM3); DH frame origin 0.111 m along the link (at the elbow) -->
+      <origin xyz="0.10829009 0.00160227 -0.00209019" rpy="0 0 0"/>
       <mass value="0.1965"/>
       <inertia ixx="6.51094e-05" ixy="1.24947e-07" ixz="1.66316e-06" iyy="5.30426e-05" iyz="-5.66321e-07" izz="6.81049e-05"/>
     </inertial>
@@ -137,8 +137,8 @@
     <rating average="1.5" peak="3"/>
   </joint>
   <link name="r_shoulder_yaw_link">
-    <inertial> <!-- [S] line 97 (RARM3) -->
-      <origin xyz="-0.00272189 -0.00160245 -0.00220452" rpy="0 0 0"/>
+    <inertial> <!-- [S] line 97 (RARM3); DH frame origin 0.111 m along the link (at the elbow) -->
+      <origin xyz="0.10827811 -0.00160245 -0.00220452" rpy="0 0 0"/>
       <mass value="0.1965"/>
       <inertia ixx="6.49972e-05" ixy="-1.21159e-07" ixz="1.21288e-06" iyy="5.29142e-05" iyz="6.02001e-07" izz="6.80659e-05"/>
     </inertial>

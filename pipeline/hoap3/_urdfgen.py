@@ -15,7 +15,10 @@ property sheet (``facts/hoap3_mass_properties.txt``: kg, CoG in mm, inertia at t
 each in the link's DH frame). The DH frames are not published, so the sheet's vectors are rotated
 into the URDF link frames by the proper rotations below (estimate: chosen so that the long principal
 axis and the CoG offset of the upper arm and forearm lie along the arm, as the sheet's numbers
-show); the head and torso placements are estimates (marked ESTIMATE in the file).
+show), and the shoulder-yaw link's sheet values are taken about the elbow, where the DH
+convention puts that link's frame (the yaw axis meets the elbow axis there); this gives the
+largest static shoulder torque of about 0.69 N m quoted in facts/hoap3.md. The head and torso
+placements are estimates (marked ESTIMATE in the file).
 """
 
 from __future__ import annotations
@@ -104,13 +107,15 @@ def _fmt(x: float) -> str:
     return f"{x:.9g}"
 
 
-def _inertial(key: str, rot: np.ndarray, note: str = "") -> str:
+def _inertial(key: str, rot: np.ndarray, note: str = "", origin: float = 0.0) -> str:
     mass, com_mm, inertia = _SHEET[key]
-    com = rot @ (np.asarray(com_mm) * 1e-3)
+    com = rot @ (np.asarray(com_mm) * 1e-3) + np.array([origin, 0.0, 0.0])
     i_mat = rot @ (np.asarray(inertia) * 1e-6) @ rot.T
     cite = f"[S] line {_SHEET_LINE[key]} ({key})"
     if rot is not _R_ID:
         cite += "; DH->link rotation ESTIMATE"
+    if origin:
+        cite += f"; DH frame origin {origin:g} m along the link (at the elbow)"
     if note:
         cite += f"; {note}"
     return (
@@ -155,6 +160,9 @@ def _arm(side: str, parent: str, shoulder: tuple[float, float, float], upper: fl
     links = [f"{pre}_shoulder_pitch_link", f"{pre}_shoulder_roll_link", f"{pre}_shoulder_yaw_link",
              f"{pre}_elbow_link"]
     rots = [_R_ID, _R_UPPER, _R_ID, _R_FORE]
+    # Where each link's DH frame sits in its URDF frame: DH puts frame 3 where the yaw axis meets
+    # the elbow axis, i.e. at the elbow, so the yaw link's mass (its motor) is near the elbow.
+    dh_origin = [0.0, 0.0, upper, 0.0]
     origins = [shoulder, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (upper, 0.0, 0.0)]
     cites = ["shoulder x,y,z [M] Table 6.1-2", "coincident with pitch axis [M] Fig. 6.1",
              "coincident with pitch axis [M] Fig. 6.1", "ARM_LINK2 = 0.111 m [M] Table 6.1-2"]
@@ -167,7 +175,8 @@ def _arm(side: str, parent: str, shoulder: tuple[float, float, float], upper: fl
         out.append(_joint(f"{pre}_{jname}", prev, links[k], origins[k], _AXES[jname], lo, hi,
                           ARM_TORQUE, cites[k]))
         if with_inertia:
-            out.append(f"  <link name=\"{links[k]}\">\n" + _inertial(f"{key}{k + 1}", rots[k])
+            out.append(f"  <link name=\"{links[k]}\">\n"
+                       + _inertial(f"{key}{k + 1}", rots[k], origin=dh_origin[k])
                        + "  </link>\n")
         else:
             m = 0.1 if human_mass is None else human_mass
