@@ -18,6 +18,7 @@ import click
 import numpy as np
 
 from ..pipeline.artefacts import input_record, is_current, write_artefact
+from ..pipeline.config import resource_path
 from ..pipeline.errors import ConfigError, InputError
 from ._context import RunContext
 
@@ -68,6 +69,8 @@ def build(ctx: RunContext, output_path, happy_csv, sad_csv, level_step, rate_hz,
     for p in inputs:
         if not Path(p).is_file():
             raise InputError(f"{p}: file does not exist")
+    if not cfg["urdf"]:  # the packaged model is an input too: editing it must trigger a rebuild
+        inputs.append(str(resource_path(*h.ROBOT_URDF)))
     full = {"trajectory": cfg}
     if not force and is_current(out, h.SCHEMA, full, inputs, ctx.seed):
         ctx.echo(f"{out}: up to date (use --force to rebuild)")

@@ -26,14 +26,14 @@ from ._ik import human_ik, limit_distance, link_lengths_from_tags, retarget_arm
 from ._kalman import kalman_tags
 from ._library import (SCHEMA, TrajectoryLibrary, build_trajectories, export_csv, export_ros,
                        library_arrays, load_library, ros_message, trajectory_for_level)
-from ._robot import (Limits, arm_joint_indices, head_joint_indices, inverse_dynamics,
+from ._robot import (ROBOT_URDF, Limits, arm_joint_indices, head_joint_indices, inverse_dynamics,
                      joint_limits, joint_names, load_robot)
 from ._teacher import (GESTURES, TAG_COLUMNS, Demonstration, HumanArm, read_tags_csv,
                        synthesize_demonstration, write_tags_csv)
 from ._verify import VerificationReport, fastest_duration, verify_trajectory
 
 __all__ = [
-    "Demonstration", "GESTURES", "GesturePlan", "HumanArm", "Limits", "SCHEMA", "TAG_COLUMNS",
+    "Demonstration", "GESTURES", "ROBOT_URDF", "GesturePlan", "HumanArm", "Limits", "SCHEMA", "TAG_COLUMNS",
     "Trajectory", "TrajectoryLibrary", "VerificationReport", "arm_joint_indices",
     "build_trajectories", "demonstrations", "export_csv", "export_ros", "fastest_duration",
     "gesture_for_level", "head_joint_indices", "human_ik", "inverse_dynamics", "joint_limits",
