@@ -106,10 +106,13 @@ def build(ctx: RunContext, output_path, happy_csv, sad_csv, level_step, rate_hz,
                    inputs=[input_record(p) for p in inputs])
     if not no_plots:
         _plots(h, ctx, out.parent, model, limits, trajs, demos, inter, plans, cfg)
-    worst = min(trajs, key=lambda t: float(np.min(t.report.margins["torque_peak"])))
-    tp = float(np.min(worst.report.margins["torque_peak"]))
-    msg = (f"wrote {out}: {len(trajs)} levels, all within limits; smallest peak-torque margin "
-           f"{tp:.3f} N m ({worst.kind}, level {worst.level:g})")
+    # the tightest joint relative to its own rating (arm 3 N m and head 1.12 N m differ)
+    rel = np.stack([t.report.margins["torque_peak"] / limits.torque_peak for t in trajs])
+    i, j = np.unravel_index(np.argmin(rel), rel.shape)
+    worst = trajs[i]
+    msg = (f"wrote {out}: {len(trajs)} levels, all within limits; tightest peak torque "
+           f"{worst.report.peak_torque[j]:.3f} of {limits.torque_peak[j]:.2f} N m "
+           f"({limits.names[j]}, {worst.kind} level {worst.level:g})")
     if retimed:
         r = max(retimed, key=lambda t: t.duration - t.nominal_duration)
         msg += (f"; retimed {len(retimed)} level(s), e.g. level {r.level:g} "
