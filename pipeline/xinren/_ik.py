@@ -1,0 +1,324 @@
+r"""Inverse kinematics with instantaneous similarity and movement smoothness (seed Sec. V, Alg. 2).
+
+Trajectory predictor (Eq. 10-13). The last ``d`` servo vectors ``C(t - kT)``, ``k = 1..d``, are
+fitted per servo by a polynomial of degree ``P`` in least squares and extrapolated to ``t``:
+``Phi*(t) = U^T R (R^T R)^{-1} u^T``. Polynomial fitting is shift-invariant, so the times are taken
+relative to ``t`` in frame units (``t_k = -k``, ``u = (1, 0, ..., 0)``) instead of absolute seconds,
+which gives the same ``Phi*`` without the ill-conditioned powers of large ``t``; the weights
+``w = u R^+`` (``R^+`` the pseudo-inverse) are computed once, so ``Phi* = sum_k w_k C(t - kT)``.
+
+Target (Eq. 14). The printed target uses norms, but its gradient (Eq. 17) is that of squared norms;
+we use squared norms throughout,
+
+``J(C) = g ||S*(t) - Psi(S0, C0, C)||^2 + (1 - g) ||C - Phi*(t)||^2,  0 <= c_j <= 255``
+
+with gradient ``-2 g (dPsi/dC)^T (S* - Psi) + 2 (1 - g) (C - Phi*)`` (Eq. 17 prints the second
+term with a minus sign and without the 2, which we read as a typesetting slip). ``S*`` is in px,
+``C`` in servo units, both unnormalised, as in the paper.
+
+Solvers.
+
+``penalty`` — the paper's: the exterior penalty of Eq. (15), read as the usual quadratic penalty
+``phi = J + r_k sum_j [max(0, c_j - 255)^2 + max(0, -c_j)^2]`` (the printed form is garbled; its
+gradient in Eq. 17 only makes sense for this reading), with ``r_k = 2^k`` for ``k = 1, 2, ...``,
+each minimised by gradient descent ``C <- C - gamma grad phi`` (Eq. 16) from the previous ``k``'s
+solution until the step is below ``epsilon`` (1e-4, Sec. VII); ``k`` grows until the iterate is
+feasible to ``feas_tol`` (Eq. 18), and the result is finally clipped into [0, 255]. A constant
+``gamma`` diverges once ``2 gamma r_k > 2``, so outside the feasible domain the step is
+``gamma / (1 + 2 gamma r_k)``.
+
+``gn`` — the default: ``J`` is a sum of squares, so a bounded Levenberg-Marquardt (Gauss-Newton)
+iteration on its residuals with the analytic FK Jacobian converges in a few steps; a step is
+projected into [0, 255] and servos held at a bound by the gradient are fixed for that step.
+
+``lbfgsb`` — the same ``J`` with the same analytic gradient, bounds handled directly by
+:func:`scipy.optimize.minimize` (``method="L-BFGS-B"``), warm-started from ``Phi*``.
+
+Algorithm 2: for the first ``d`` frames there is no history, so ``C*`` minimises the shape term
+alone (``g = 1``); afterwards ``Phi*`` comes from the robot's own last ``d`` outputs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ..errors import ConfigError, InputError
+from ._fk import FKModel
+from ._layout import N_POINTS
+
+__all__ = ["IK_SOLVERS", "ik_config", "predictor_weights", "predict_servo", "ik_objective",
+           "solve_ik", "solve_ik_batch", "imitate"]
+
+IK_SOLVERS = ("gn", "lbfgsb", "penalty")
+
+_IK_DEFAULTS = {"g": 0.6, "poly_degree": 1, "shape_scale": 1.0, "servo_scale": 5.0, "window": 10, "solver": "gn", "gn_max_iter": 50, "gn_tol": 1e-2, "gamma": 0.1,
+                "epsilon": 1e-4, "max_penalty_rounds": 12, "max_inner": 2000, "feas_tol": 1e-3,
+                "lbfgsb_max_iter": 200}
+
+
+def ik_config(cfg: dict | None = None) -> dict:
+    """Resolve and validate the IK options (``g``, ``poly_degree`` P, ``window`` d, ``solver``...)."""
+    out = dict(_IK_DEFAULTS)
+    out.update({k: v for k, v in (cfg or {}).items() if k in _IK_DEFAULTS})
+    g = float(out["g"])
+    if not np.isfinite(g) or not 0.0 <= g <= 1.0:
+        raise ConfigError(f"[xinren] g must lie in [0, 1], got {out['g']!r}")
+    d, p = int(out["window"]), int(out["poly_degree"])
+    if p < 0 or d < p + 1:
+        raise ConfigError(f"[xinren] need window d >= poly_degree P + 1 (got d={d}, P={p})")
+    if out["solver"] not in IK_SOLVERS:
+        raise ConfigError(f"[xinren] solver must be one of {', '.join(IK_SOLVERS)}, "
+                          f"got {out['solver']!r}")
+    if float(out["gamma"]) <= 0 or float(out["epsilon"]) <= 0:
+        raise ConfigError("[xinren] gamma and epsilon must be > 0")
+    out.update(g=g, window=d, poly_degree=p)
+    return out
+
+
+def predictor_weights(d: int, p: int) -> np.ndarray:
+    """Weights ``w`` (d,) with ``Phi*(t) = sum_k w_k C(t - k)`` (Eq. 11-13, times relative to t).
+
+    ``w[0]`` multiplies ``C(t - 1)``, ``w[d-1]`` multiplies ``C(t - d)``.
+    """
+    if p < 0 or d < p + 1:
+        raise ConfigError(f"need window d >= poly_degree P + 1 (got d={d}, P={p})")
+    tk = -np.arange(1, d + 1, dtype=float)
+    r = np.vander(tk, p + 1, increasing=True)  # rows (1, t_k, ..., t_k^P), Eq. (12)
+    u = np.zeros(p + 1)
+    u[0] = 1.0  # u = (1, t, ..., t^P) at t = 0
+    return u @ np.linalg.pinv(r)
+
+
+def predict_servo(history: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``Phi*(t)`` from ``history`` (d, 7), most recent first, clipped into the servo range."""
+    return np.clip(weights @ history, 0.0, 255.0)
+
+
+def ik_objective(fk: FKModel, c: np.ndarray, target: np.ndarray, phi: np.ndarray | None,
+                 g: float, shape_scale: float = 1.0,
+                 servo_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """``J`` and ``dJ/dC`` of Eq. (14)/(17) for one or many problems.
+
+    Parameters
+    ----------
+    c : ndarray, shape (7,) or (N, 7)
+    target : ndarray, shape (96,) or (N, 96)
+        Flattened ``S*``.
+    phi : ndarray, shape (7,) or (N, 7), or None (shape term only)
+    g : float
+    shape_scale, servo_scale : float
+        Units of the two terms (px and servo counts), see the module docstring.
+
+    Returns
+    -------
+    value : float or ndarray (N,)
+    gradient : ndarray, like ``c``
+    """
+    psi, jac = fk.value_and_jacobian(c)
+    r = (target - psi) / shape_scale
+    val = g * np.sum(r * r, axis=-1)
+    grad = (-2.0 * g / shape_scale) * np.einsum("...lj,...l->...j", jac, r)
+    if phi is not None and g < 1.0:
+        dc = (c - phi) / servo_scale
+        val = val + (1.0 - g) * np.sum(dc * dc, axis=-1)
+        grad = grad + (2.0 * (1.0 - g) / servo_scale) * dc
+    return val, grad
+
+
+def _safe_start(fk: FKModel, x0: np.ndarray) -> np.ndarray:
+    # The energy model is not differentiable where c_j = c_j0 (its Jacobian column vanishes there),
+    # so a start exactly at rest would never move that servo: nudge such channels by half a unit.
+    x = np.clip(np.array(x0, dtype=float), 0.0, 255.0)
+    near = np.abs(x - fk.c0) < 0.5
+    x[near] = np.clip(fk.c0[near] + 0.5, 0.0, 255.0)
+    return x
+
+
+def _lbfgsb(fk, target, phi, g, x0, cfg):
+    res = minimize(lambda c: ik_objective(fk, c, target, phi, g, cfg['shape_scale'], cfg['servo_scale']), x0, jac=True,
+                   method="L-BFGS-B", bounds=[(0.0, 255.0)] * x0.shape[-1],
+                   options={"maxiter": int(cfg["lbfgsb_max_iter"]), "ftol": 1e-10, "gtol": 1e-6})
+    return np.clip(res.x, 0.0, 255.0), int(res.nit)
+
+
+def _gn(fk, target, phi, g, x0, cfg):
+    """Bounded Levenberg-Marquardt on the residuals of J (projected steps, active bounds fixed)."""
+    ws = np.sqrt(g) / cfg["shape_scale"]
+    wc2 = (1.0 - g) / cfg["servo_scale"] ** 2 if phi is not None else 0.0
+    x = np.array(x0, dtype=float)
+
+    def cost(psi, c):
+        r = ws * (target - psi)
+        return r @ r + (wc2 * np.sum((c - phi) ** 2) if wc2 else 0.0)
+
+    psi, jac = fk.value_and_jacobian(x)
+    f = cost(psi, x)
+    lam = 1e-3
+    eye = np.eye(x.shape[0])
+    it = 0
+    for it in range(1, int(cfg["gn_max_iter"]) + 1):
+        jr = ws * jac
+        h = jr.T @ jr + wc2 * eye
+        grad = -jr.T @ (ws * (target - psi)) + (wc2 * (x - phi) if wc2 else 0.0)
+        free = ~(((x <= 0.0) & (grad > 0)) | ((x >= 255.0) & (grad < 0)))
+        if not free.any():
+            break
+        hf = h[np.ix_(free, free)]
+        step = np.zeros_like(x)
+        done = False
+        while True:
+            try:
+                step[free] = np.linalg.solve(hf + lam * (np.diag(np.diag(hf)) + 1e-9 * np.eye(len(hf))),
+                                             -grad[free])
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            xn = np.clip(x + step, 0.0, 255.0)
+            psin, jacn = fk.value_and_jacobian(xn)
+            fn = cost(psin, xn)
+            if fn <= f:
+                moved = np.max(np.abs(xn - x))
+                small = f - fn <= 1e-10 * max(f, 1e-12)
+                x, psi, jac, f = xn, psin, jacn, fn
+                lam = max(lam / 3.0, 1e-9)
+                done = moved < float(cfg["gn_tol"]) or small
+                break
+            lam *= 4.0
+            if lam > 1e8:
+                done = True
+                break
+        if done:
+            break
+    return x, it
+
+
+def _penalty_gd(fk, target, phi, g, x0, cfg):
+    """Eq. (15)-(18), batched: every row of ``x0`` is an independent problem."""
+    c = np.atleast_2d(np.array(x0, dtype=float))
+    tgt = np.atleast_2d(target)
+    ph = None if phi is None else np.atleast_2d(phi)
+    gamma, eps = float(cfg["gamma"]), float(cfg["epsilon"])
+    active = np.ones(len(c), dtype=bool)
+    iters = 0
+    for k in range(1, int(cfg["max_penalty_rounds"]) + 1):
+        r_k = 2.0**k
+        moving = active.copy()
+        for _ in range(int(cfg["max_inner"])):
+            if not moving.any():
+                break
+            idx = np.flatnonzero(moving)
+            cc = c[idx]
+            _, grad = ik_objective(fk, cc, tgt[idx], None if ph is None else ph[idx], g,
+                                   cfg['shape_scale'], cfg['servo_scale'])
+            over, under = np.maximum(cc - 255.0, 0.0), np.maximum(-cc, 0.0)
+            outside = (over > 0) | (under > 0)
+            grad = grad + 2.0 * r_k * (over - under)
+            step_size = np.where(outside.any(axis=1, keepdims=True),
+                                 gamma / (1.0 + 2.0 * gamma * r_k), gamma)
+            step = step_size * grad
+            c[idx] = cc - step
+            iters += 1
+            moving[idx] = np.linalg.norm(step, axis=1) >= eps
+        viol = np.maximum(np.maximum(c - 255.0, 0.0), np.maximum(-c, 0.0)).max(axis=1)
+        active &= viol > float(cfg["feas_tol"])
+        if not active.any():
+            break
+    out = np.clip(c, 0.0, 255.0)
+    return (out[0] if np.ndim(x0) == 1 else out), iters
+
+
+def solve_ik(fk: FKModel, target: np.ndarray, phi: np.ndarray | None, g: float,
+             x0: np.ndarray, cfg: dict) -> tuple[np.ndarray, int]:
+    """Solve Eq. (14) for one frame.
+
+    Parameters
+    ----------
+    fk : FKModel
+    target : ndarray, shape (48, 2) or (96,)
+        ``S*(t)`` aligned to ``S0``.
+    phi : ndarray, shape (7,), or None
+        ``Phi*(t)``; None solves the shape term alone (Eq. 9).
+    g : float
+    x0 : ndarray, shape (7,)
+        Starting point.
+    cfg : dict
+        Resolved by :func:`ik_config`.
+
+    Returns
+    -------
+    servos : ndarray, shape (7,), in [0, 255]
+    iterations : int
+    """
+    tgt = np.asarray(target, dtype=float).reshape(-1)
+    x = _safe_start(fk, x0)
+    if cfg["solver"] == "gn":
+        return _gn(fk, tgt, phi, g, x, cfg)
+    if cfg["solver"] == "lbfgsb":
+        return _lbfgsb(fk, tgt, phi, g, x, cfg)
+    return _penalty_gd(fk, tgt, phi, g, x, cfg)
+
+
+def solve_ik_batch(fk: FKModel, targets: np.ndarray, phis: np.ndarray | None, g: float,
+                   x0: np.ndarray, cfg: dict) -> np.ndarray:
+    """Solve many independent frames (e.g. the seed's test set T1); returns (N, 7)."""
+    tg = np.asarray(targets, dtype=float).reshape(len(targets), -1)
+    x = np.array([_safe_start(fk, r) for r in np.atleast_2d(x0)])
+    if cfg["solver"] == "penalty":
+        return _penalty_gd(fk, tg, phis, g, x, cfg)[0]
+    one = _gn if cfg["solver"] == "gn" else _lbfgsb
+    return np.array([one(fk, tg[i], None if phis is None else phis[i], g, x[i], cfg)[0]
+                     for i in range(len(tg))])
+
+
+def _check_targets(targets48: np.ndarray) -> np.ndarray:
+    t = np.asarray(targets48, dtype=float)
+    if t.ndim != 3 or t.shape[1:] != (N_POINTS, 2):
+        raise InputError(f"targets48: expected shape (T, 48, 2), got {t.shape}")
+    if len(t) == 0:
+        raise InputError("targets48: empty sequence")
+    if not np.all(np.isfinite(t)):
+        raise InputError("targets48: contains NaN or inf")
+    return t
+
+
+def imitate(fk: FKModel, targets48: np.ndarray, cfg: dict | None = None,
+            c_start: np.ndarray | None = None, return_iterations: bool = False):
+    """Algorithm 2: the servo sequence that imitates a sequence of target shapes.
+
+    Parameters
+    ----------
+    fk : FKModel
+        Usually the energy model from :func:`load_fk`.
+    targets48 : ndarray, shape (T, 48, 2)
+        Target shapes ``S*(t)`` already in the robot's frame (e.g. from
+        :func:`retarget_68_to_48`).
+    cfg : dict, optional
+        ``g`` (0.6), ``poly_degree`` P (2), ``window`` d (10), ``solver`` ("lbfgsb" | "penalty"),
+        ``gamma``, ``epsilon``...; see :func:`ik_config`.
+    c_start : ndarray, shape (7,), optional
+        Where the servos are before the first frame (default ``C0``).
+    return_iterations : bool
+        Also return the solver iterations per frame.
+
+    Returns
+    -------
+    servos : ndarray, shape (T, 7)
+        Commands in [0, 255].
+    """
+    cfg = ik_config(cfg)
+    t48 = _check_targets(targets48)
+    d = cfg["window"]
+    w = predictor_weights(d, cfg["poly_degree"])
+    out = np.empty((len(t48), 7))
+    iters = np.zeros(len(t48), dtype=np.int64)
+    prev = fk.c0.copy() if c_start is None else np.asarray(c_start, dtype=float)
+    for t in range(len(t48)):
+        if t < d:
+            c, it = solve_ik(fk, t48[t], None, 1.0, prev, cfg)
+        else:
+            phi = predict_servo(out[t - d:t][::-1], w)
+            c, it = solve_ik(fk, t48[t], phi, cfg["g"], phi, cfg)
+        out[t], iters[t] = c, it
+        prev = c
+    return (out, iters) if return_iterations else out

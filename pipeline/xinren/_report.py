@@ -1,0 +1,265 @@
+"""Tables (CSV + Markdown, each beside the seed's numbers with a verdict) and figures (PNG)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from ._layout import FACE_H, FACE_W
+from ._simulator import SERVO_NAMES
+
+__all__ = ["write_table", "fk_report", "imitation_report", "PAPER"]
+
+# The seed's published figures (Table II's numbers are missing from the text; its claims are kept)
+PAPER = {
+    "table2": "energy model: mean shape deviation < 6 px, mean position deviation < 3 px; smaller "
+              "than the linear and BP models (BP has the smaller variance)",
+    "table3": {("linear", "Shape deviation"): ("< 0.0001", "< 0.0001", "[3.70, 7.38]"),
+               ("linear", "Position deviation"): ("< 0.0001", "< 0.0001", "[3.68, 5.57]"),
+               ("bp", "Shape deviation"): ("0.0114", "0.0228", "[0.50, 3.00]"),
+               ("bp", "Position deviation"): ("0.0013", "0.0026", "[0.59, 1.74]")},
+    "table4": {"Eyebrow": (1.12, 0.45, 1.33, 0.07), "Eyes": (1.00, 0.27, 0.90, 0.08),
+               "Eyeball": (0.97, 0.11, 0.94, 0.03), "Mouth": (0.46, 0.30, 0.97, 0.25),
+               "Cheek": (1.05, 0.14, 0.55, 0.12), "Jaw": (1.33, 0.71, 1.81, 0.44)},
+    "table5": {"jaeckel": (85.4, 85.2, 83.3), "trovato": (84.4, 83.9, 87.6),
+               "habib": (87.8, 86.1, 84.3), "proposed": (93.9, 91.5, 86.1)},
+    "fig5": "average servo deviation below 0.8 % of 255",
+}
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        if not np.isfinite(v):
+            return ""
+        return f"{v:.4g}" if abs(v) < 1e-3 and v != 0 else f"{v:.3f}"
+    return str(v)
+
+
+def write_table(rows: list[dict], columns: list[tuple[str, str]], stem: Path, title: str,
+                verdict: str, note: str = "") -> list[Path]:
+    """Write ``stem.csv`` and ``stem.md``; returns the paths.
+
+    ``columns`` are ``(key, header)`` pairs; the Markdown adds the title, an optional note and a
+    one-line verdict.
+    """
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
+    with open(csv_path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow([h for _, h in columns])
+        for r in rows:
+            w.writerow([_fmt(r.get(k, "")) for k, _ in columns])
+    lines = [f"### {title}", "", "| " + " | ".join(h for _, h in columns) + " |",
+             "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_fmt(r.get(k, "")) for k, _ in columns) + " |" for r in rows]
+    if note:
+        lines += ["", note]
+    lines += ["", f"**Verdict:** {verdict}", ""]
+    md_path.write_text("\n".join(lines), encoding="utf-8")
+    return [csv_path, md_path]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+# ----------------------------------------------------------------------------------- FK report
+
+
+def fk_verdicts(res: dict) -> dict[str, str]:
+    t2 = {r["kind"]: r for r in res["table2"]}
+    e = t2["energy"]
+    best = min(t2.values(), key=lambda r: r["shape_mean"])
+    under = e["shape_mean"] < 6 and e["position_mean"] < 3
+    v2 = (f"{'partly reproduced' if under else 'not reproduced'}: the energy model stays "
+          f"{'under' if under else 'above'} 6 px / 3 px ({e['shape_mean']:.2f} / "
+          f"{e['position_mean']:.2f} px), but it is "
+          f"{'the best' if best['kind'] == 'energy' else 'not the best — ' + best['model'] + ' is'}"
+          " on the simulator, whose actuator contributions add as displacements and saturate, "
+          "not as the quadrature sum of 'energies' Eq. (8) assumes")
+    worse = [r for r in res["table3"] if r["mean_difference"] < 0 and r["adjusted_p"] < 0.05]
+    v3 = ("not reproduced: the comparators are significantly *better* than the energy model on the "
+          "simulator (negative differences, adjusted p < 0.05 for "
+          f"{len(worse)} of {len(res['table3'])} tests)" if worse else
+          "reproduced: the comparators' deviations exceed the energy model's significantly")
+    ours = {r["region"]: r for r in res["table4"] if r["kind"] == "energy"}
+    jaw_worst = max(ours.values(), key=lambda r: r["vertical_mean"])["region"] == "Jaw"
+    v4 = (f"{'partly reproduced' if jaw_worst else 'not reproduced'}: the paper's largest "
+          f"deviations are in the jaw; here the largest vertical deviation is in the "
+          f"{max(ours.values(), key=lambda r: r['vertical_mean'])['region'].lower()} region "
+          "(the simulator's jaw is driven by the mouth servo and dragged by cheek and corner "
+          "servos, as on XIN-REN; tracking noise of ~1 px sets a floor of about 1 % everywhere)")
+    return {"table2": v2, "table3": v3, "table4": v4}
+
+
+def fk_report(res: dict, folder: Path) -> list[Path]:
+    """Tables II-IV (Markdown + CSV) and Fig. 4 (PNG) of the FK study."""
+    folder = Path(folder)
+    v = fk_verdicts(res)
+    paths = write_table(
+        res["table2"], [("model", "Model"), ("shape_mean", "Shape deviation mean (px)"),
+                        ("shape_std", "std"), ("position_mean", "Position deviation mean (px)"),
+                        ("position_std", "std"), ("fit_seconds", "Fit time (s)")],
+        folder / "table2", "Table II — forward kinematics models (10 random 10,000/500 partitions)",
+        v["table2"], note=f"Paper: {PAPER['table2']}.")
+    rows3 = []
+    for r in res["table3"]:
+        pp = PAPER["table3"].get((r["kind"], r["deviation"]), ("", "", ""))
+        rows3.append({**r, "ci": f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}]", "paper_p": pp[0],
+                      "paper_adj": pp[1], "paper_ci": pp[2]})
+    paths += write_table(
+        rows3, [("method", "Method vs ours"), ("deviation", "Deviation"),
+                ("mean_difference", "Mean diff. (px)"), ("p_value", "p-value"),
+                ("adjusted_p", "Adjusted p (Bonferroni)"), ("ci", "95 % CI"),
+                ("paper_p", "Paper p"), ("paper_adj", "Paper adj. p"), ("paper_ci", "Paper CI")],
+        folder / "table3", "Table III — paired t-tests against the energy model",
+        v["table3"], note="Differences are comparator minus energy model, paired over the "
+                          "partitions; p-values multiplied by the number of comparators (3).")
+    rows4 = []
+    for r in res["table4"]:
+        if r["kind"] != "energy":
+            continue
+        pp = PAPER["table4"][r["region"]]
+        rows4.append({**r, "h": f"{r['horizontal_mean']:.2f} ± {r['horizontal_std']:.2f}",
+                      "vv": f"{r['vertical_mean']:.2f} ± {r['vertical_std']:.2f}",
+                      "ph": f"{pp[0]:.2f} ± {pp[1]:.2f}", "pv": f"{pp[2]:.2f} ± {pp[3]:.2f}"})
+    paths += write_table(
+        rows4, [("region", "Facial region"), ("points", "Feature points"),
+                ("n_points", "Number"), ("h", "Horizontal (%)"), ("vv", "Vertical (%)"),
+                ("ph", "Paper horizontal (%)"), ("pv", "Paper vertical (%)")],
+        folder / "table4", "Table IV — normalised deviations per facial region (energy model)",
+        v["table4"])
+    plt = _plt()
+    kinds = list(res["kinds"])
+    e = kinds.index("energy")
+    x = res["x_dev"][e].mean(axis=0) / FACE_W * 100
+    y = res["y_dev"][e].mean(axis=0) / FACE_H * 100
+    fig, ax = plt.subplots(figsize=(10, 3.5))
+    idx = np.arange(1, 49)
+    ax.bar(idx - 0.2, x, 0.4, label="horizontal RMSE$^x_i$ (% of w)")
+    ax.bar(idx + 0.2, y, 0.4, label="vertical RMSE$^y_i$ (% of h)")
+    ax.set_xlabel("feature point")
+    ax.set_ylabel("deviation (%)")
+    ax.set_title("Fig. 4 (simulator): energy FK deviation per feature point")
+    ax.set_xticks(idx[::2])
+    ax.legend()
+    fig.tight_layout()
+    p = folder / "fig4_point_deviation.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return paths + [p]
+
+
+# ---------------------------------------------------------------------------- imitation report
+
+
+def imitation_verdicts(ev: dict) -> dict[str, str]:
+    t5 = {r["key"]: r for r in ev["table5"]}
+    ours = t5["proposed"]
+    best_s = max(t5.values(), key=lambda r: r["space_similarity"])
+    best_d = max(t5.values(), key=lambda r: r["movement_smoothness"])
+    v5 = ("reproduced in ranking" if best_s["key"] == "proposed" and best_d["key"] == "proposed"
+          else "not reproduced")
+    v5 += (f": proposed G^S/G^T/G^D = {ours['space_similarity']:.1f}/"
+           f"{ours['time_similarity']:.1f}/{ours['movement_smoothness']:.1f}; best space "
+           f"similarity {best_s['method']}, smoothest {best_d['method']}. Absolute values are "
+           "lower than the paper's because the performer's expressions are only a few px on the "
+           "robot's face while tracking noise is ~1 px, and the unit of F's argument is our reading")
+    fig5 = 100 * ev["t1_rmse_c_methods"][list(ev["methods"]).index("proposed")]
+    v_fig5 = (f"{'reproduced' if fig5.mean() < 0.8 else 'not reproduced'}: mean RMSE_C "
+              f"{fig5.mean():.2f} % (paper < 0.8 %), dominated by the trajectory predictor, "
+              "since T1's history is the animator's own smooth servo sequence")
+    ind = ev["performer_indicators_sweep"].mean(axis=1)
+    trend_s = ind[-1, 0] >= ind[0, 0]
+    trend_d = ind[-1, 2] <= ind[0, 2]
+    v_g = (f"{'reproduced' if trend_s and trend_d else 'partly reproduced'}: with g from 0 to 1 "
+           f"G^S goes {ind[0, 0]:.1f} -> {ind[-1, 0]:.1f} and G^D {ind[0, 2]:.1f} -> "
+           f"{ind[-1, 2]:.1f} (paper: similarity rises, smoothness falls)")
+    return {"table5": v5, "fig5": v_fig5, "g": v_g}
+
+
+def imitation_report(ev: dict, folder: Path) -> list[Path]:
+    """Table V, the solver comparison, the g sweep (Figs. 6-7), Figs. 5 and 8."""
+    folder = Path(folder)
+    v = imitation_verdicts(ev)
+    rows5 = []
+    for r in ev["table5"]:
+        pp = PAPER["table5"][r["key"]]
+        rows5.append({**r, "paper": f"{pp[0]} / {pp[1]} / {pp[2]}"})
+    paths = write_table(
+        rows5, [("method", "Method"), ("space_similarity", "Space-similarity G^S"),
+                ("time_similarity", "Time-similarity G^T"),
+                ("movement_smoothness", "Movement smoothness G^D"),
+                ("paper", "Paper G^S / G^T / G^D"), ("frames_per_s", "Frames/s")],
+        folder / "table5", "Table V — sequential indicators on the performer series",
+        v["table5"])
+    paths += write_table(
+        ev["solver_rows"], [("solver", "IK solver (energy FK, g from config)"),
+                            ("moments", "T1 moments"), ("rmse_c_mean_pct", "Mean RMSE_C (%)"),
+                            ("frames_per_s", "Frames/s")],
+        folder / "ik_solvers", "IK solvers on the same T1 moments", v["fig5"])
+    ind = ev["performer_indicators_sweep"].mean(axis=1)
+    rows_g = [{"g": g, "G_S": ind[i, 0], "G_T": ind[i, 1], "G_D": ind[i, 2],
+               "rmse_c_pct": 100 * ev["t1_rmse_c_sweep"][i].mean()}
+              for i, g in enumerate(ev["g_sweep"])]
+    paths += write_table(
+        rows_g, [("g", "g"), ("rmse_c_pct", "T1 mean RMSE_C (%)"), ("G_S", "G^S"),
+                 ("G_T", "G^T"), ("G_D", "G^D")],
+        folder / "g_sweep", "Figs. 6-7 — influence of g", v["g"])
+    plt = _plt()
+    ch = [f"CH{j + 1}" for j in range(7)]
+    # Fig. 5
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    k = list(ev["methods"]).index("proposed")
+    ax.bar(ch, 100 * ev["t1_rmse_c_methods"][k])
+    ax.set_ylabel("RMSE$^C_j$ (% of 255)")
+    ax.set_title("Fig. 5 (simulator): servo deviation, proposed, T1")
+    fig.tight_layout()
+    paths.append(folder / "fig5_servo_deviation.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    # Fig. 6
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    for i, g in enumerate(ev["g_sweep"]):
+        ax.plot(ch, 100 * ev["t1_rmse_c_sweep"][i], marker="o", label=f"g={g:.1f}")
+    ax.set_ylabel("RMSE$^C_j$ (%)")
+    ax.set_title("Fig. 6 (simulator): servo deviation vs g")
+    ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    paths.append(folder / "fig6_servo_vs_g.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    # Fig. 7
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    for j, name in enumerate(("space-similarity", "time-similarity", "movement smoothness")):
+        ax.plot(ev["g_sweep"], ind[:, j], marker="o", label=name)
+    ax.set_xlabel("g")
+    ax.set_ylabel("indicator (%)")
+    ax.set_title("Fig. 7 (simulator): indicators vs g")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(folder / "fig7_indicators_vs_g.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    # Fig. 8
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    wdt = 0.2
+    for i, m in enumerate(ev["methods"]):
+        ax.bar(np.arange(7) + (i - 1.5) * wdt, 100 * ev["t1_rmse_c_methods"][i], wdt, label=m)
+    ax.set_xticks(np.arange(7), ch)
+    ax.set_ylabel("RMSE$^C_j$ (%)")
+    ax.set_title("Fig. 8 (simulator): servo deviation, four methods, T1")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(folder / "fig8_methods.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    _ = SERVO_NAMES
+    return paths
