@@ -9,7 +9,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..pipeline.artefacts import is_current
+from ..pipeline.artefacts import input_record, is_current
+from ..pipeline.config import dumps_toml
 from ..pipeline.emotion import (
     ACTIVATIONS,
     METHODS,
@@ -49,6 +50,8 @@ def _model_name(method: str) -> str:
 @click.option("--momentum", type=float, default=None, help="Backprop (sgd) momentum.")
 @click.option("--batch", type=int, default=None, help="Backprop mini-batch (0 = full batch).")
 @click.option("--epochs", type=int, default=None, help="Backprop maximum epochs.")
+@click.option("--loss", type=click.Choice(["l1", "l2"]), default=None,
+              help="Training loss of the chosen method (de_loss / bp_loss; hybrid: both).")
 @click.option("--time-budget", type=float, default=None, help="Stop training after SECONDS.")
 @click.option("--sweep", type=click.Choice(["table1", "table2", "compare"]), default=None,
               help="Reproduce seed Table 1 (backprop), Table 2 (DE; also Fig. 19), or compare "
@@ -59,7 +62,7 @@ def _model_name(method: str) -> str:
 @click.pass_obj
 def train(ctx: RunContext, method, features_path, output_path, layers, units, activation,
           population, generations, de_F, de_CR, optimizer, lr, momentum, batch, epochs,
-          time_budget, sweep, full, seeds, force) -> None:
+          loss, time_budget, sweep, full, seeds, force) -> None:
     """Train the emotion-level network (1 very sad .. 5 very happy) on <out>/features.h5.
 
     \b
@@ -71,11 +74,17 @@ def train(ctx: RunContext, method, features_path, output_path, layers, units, ac
                  "de_population": population, "de_generations": generations, "de_F": de_F,
                  "de_CR": de_CR, "bp_optimizer": optimizer, "bp_lr": lr, "bp_momentum": momentum,
                  "bp_batch": batch, "bp_epochs": epochs, "time_budget": time_budget}
+    if loss is not None:
+        chosen = method or ctx.stage_config("train")["method"]
+        if chosen in ("de", "hybrid"):
+            overrides["de_loss"] = loss
+        if chosen in ("backprop", "hybrid"):
+            overrides["bp_loss"] = loss
     cfg = ctx.stage_config("train", overrides)
     settings = settings_from_config(cfg)  # validates every option before any work
     features = Path(features_path) if features_path else ctx.path("features.h5")
     if sweep is not None:
-        _sweep(ctx, cfg, features, sweep, full, seeds)
+        _sweep(ctx, cfg, features, sweep, full, seeds, force)
         return
     if full or seeds is not None:
         raise ConfigError("--full and --seeds only apply with --sweep")
@@ -116,7 +125,7 @@ def train(ctx: RunContext, method, features_path, output_path, layers, units, ac
 
 
 def _sweep(ctx: RunContext, cfg: dict, features: Path, sweep: str, full: bool,
-           seeds: int | None) -> None:
+           seeds: int | None, force: bool) -> None:
     from ..pipeline.emotion._sweep import (
         build_cells,
         csv_table,
@@ -130,11 +139,22 @@ def _sweep(ctx: RunContext, cfg: dict, features: Path, sweep: str, full: bool,
                   cfg["sweep_full_seeds"] if full else cfg["sweep_seeds"])
     if n_seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {n_seeds}")
+    out_dir = ctx.path("train_sweep")
+    stamp = {"features_sha256": input_record(features)["sha256"] if features.is_file() else "",
+             "config": dumps_toml({"train": cfg}), "seed": ctx.seed, "seeds": n_seeds}
+    done = out_dir / f"{sweep}.json"
+    if not force and done.is_file() and features.is_file():
+        try:
+            old = json.loads(done.read_text(encoding="utf-8")).get("stamp")
+        except (OSError, ValueError):
+            old = None
+        if old == stamp and all((out_dir / f"{sweep}.{e}").is_file() for e in ("csv", "md")):
+            ctx.echo(f"{out_dir}: {sweep} up to date (use --force to rerun)")
+            return
     splits = load_features(features)
     if splits.n("test") == 0:
         raise ConfigError(f"{features}: no test rows, a sweep has nothing to measure on")
     workers = int(cfg["sweep_workers"])
-    out_dir = ctx.path("train_sweep")
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = ctx.rng(4, {"table1": 1, "table2": 2, "compare": 3}[sweep])
     t0 = time.perf_counter()
@@ -158,15 +178,18 @@ def _sweep(ctx: RunContext, cfg: dict, features: Path, sweep: str, full: bool,
     (out_dir / f"{sweep}.csv").write_text(csv_table(sweep, rows), encoding="utf-8")
     md = markdown_table(sweep, rows)
     (out_dir / f"{sweep}.md").write_text(md, encoding="utf-8")
-    (out_dir / f"{sweep}.json").write_text(json.dumps(
-        {"sweep": sweep, "seeds": n_seeds, "features": str(features),
-         "n_train": splits.n("train"), "n_val": splits.n("val"), "n_test": splits.n("test"),
-         "rows": [{k: (list(v) if isinstance(v, tuple) else v) for k, v in r.items()}
-                  for r in rows]}, indent=1), encoding="utf-8")
     written = [f"{sweep}.csv", f"{sweep}.md"]
     if sweep == "table2":
         plot_convergence(cells, results, out_dir / "fig19_de_convergence.png")
         written.append("fig19_de_convergence.png")
+    # Written last: its stamp marks the sweep complete (a rerun with the same inputs skips it).
+    tmp = out_dir / f"{sweep}.json.partial"
+    tmp.write_text(json.dumps(
+        {"sweep": sweep, "seeds": n_seeds, "features": str(features), "stamp": stamp,
+         "n_train": splits.n("train"), "n_val": splits.n("val"), "n_test": splits.n("test"),
+         "rows": [{k: (list(v) if isinstance(v, tuple) else v) for k, v in r.items()}
+                  for r in rows]}, indent=1), encoding="utf-8")
+    tmp.replace(out_dir / f"{sweep}.json")
     best = max(rows, key=lambda r: r["success_mean"])
     ctx.echo(f"{out_dir}: {', '.join(written)} ({len(cells)} cells x {n_seeds} seeds, "
              f"{time.perf_counter() - t0:.0f} s); best {best['label']}: success "

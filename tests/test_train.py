@@ -304,3 +304,22 @@ def test_sweep_cells_and_tables():
     assert [r["mae"] for r in again] == [r["mae"] for r in res]
     with pytest.raises(ConfigError, match="--sweep"):
         build_cells("table9", cfg)
+
+
+def test_cli_sweeps_write_tables_and_skip_when_current(tmp_path):
+    _write_features(tmp_path / "features.h5", n=240)
+    base = ["--out", str(tmp_path), "train", "--generations", "250", "--epochs", "30",
+            "--units", "6", "--seeds", "2"]
+    r = _run([*base, "--sweep", "table2"])
+    assert r.exit_code == 0, r.output
+    sweep = tmp_path / "train_sweep"
+    csv = (sweep / "table2.csv").read_text().splitlines()
+    assert len(csv) == 1 + 16 and csv[0].startswith("population,generations,paper_success")
+    assert (sweep / "fig19_de_convergence.png").stat().st_size > 1000
+    assert "up to date" in _run([*base, "--sweep", "table2"]).output
+    r = _run([*base, "--sweep", "compare"])
+    assert r.exit_code == 0, r.output
+    md = (sweep / "compare.md").read_text()
+    assert "In backprop's time" in md and "At default settings" in md
+    r = _run(["--out", str(tmp_path), "train", "--full", "--seeds", "3"])
+    assert r.exit_code != 0 and "--sweep" in r.output

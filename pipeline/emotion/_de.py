@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ._network import Architecture, population_loss
+from ._network import Architecture, population_forward, population_loss
 
 __all__ = ["DESettings", "DEResult", "initial_population", "run_de", "select_donors"]
 
@@ -207,8 +207,6 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     def val_mae(w: np.ndarray) -> float:
         if val is None:
             return float("nan")
-        from ._network import population_forward
-
         lev = population_forward(arch, w[None, :], val[0])[0]
         np.clip(lev, 1.0, 5.0, out=lev)
         return float(np.mean(np.abs(lev - val[1])))
