@@ -103,9 +103,13 @@ class SimulatorParams:
 
     @classmethod
     def from_config(cls, cfg: dict | None = None) -> "SimulatorParams":
-        """Build from a ``[xinren.simulator]`` dict (missing keys take :data:`DEFAULTS`)."""
+        """Build from a ``[xinren.simulator]`` dict, or a whole ``[xinren]`` section holding one
+        (missing keys take :data:`DEFAULTS`)."""
+        cfg = dict(cfg or {})
+        if isinstance(cfg.get("simulator"), dict):
+            cfg = cfg["simulator"]
         merged = dict(DEFAULTS)
-        merged.update(cfg or {})
+        merged.update({k: v for k, v in cfg.items() if k in DEFAULTS})
         p = cls(
             rest=_vec(merged, "rest"), gain_pos=_vec(merged, "gain_pos"),
             gain_neg=_vec(merged, "gain_neg"), kappa=_vec(merged, "kappa"),
