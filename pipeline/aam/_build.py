@@ -31,8 +31,8 @@ BUILD_DEFAULTS: dict[str, Any] = {
     "texture_variance": 0.95, "max_texture_modes": 120, "appearance_variance": 0.98,
     "shape_clip": 3.0, "tolerance": 0.05,
     "poic_iterations": 20, "aic_iterations": 8,
-    "sdm_stages": 3, "sdm_pixels": 800, "sdm_perturbations": 8, "sdm_ridge": 0.05,
-    "sdm_max_samples": 20000,
+    "sdm_stages": 3, "sdm_pixels": 1200, "sdm_perturbations": 12, "sdm_ridge": 0.05,
+    "sdm_max_samples": 20000, "sdm_broad_fraction": 0.5, "sdm_spread": [0.06, 5.0, 0.05],
     "candidates": ["poic", "aic", "sdm", "sdm+poic"], "time_budget_ms": 4.0,
     "select_faces": 100, "residual_quantile": 0.99, "residual_margin": 1.25,
     "box_max_faces": 2000, **DETECTOR_DEFAULTS,
@@ -314,7 +314,16 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
     per = max(1, min(int(cfg["sdm_perturbations"]), int(cfg["sdm_max_samples"]) // n))
     face = np.repeat(np.arange(n), per)
     truth = L[face]
+    # half the samples start like the measured Haar initialisations, half from a broader
+    # Gaussian (sdm_spread) so that the cascade also recovers from worse starts (tracking, other
+    # detectors, perturbed-truth benchmarks)
     cur = perturbed_inits(model.mean_shape, truth, errors, rng)
+    broad = rng.random(face.size) < float(cfg["sdm_broad_fraction"])
+    if broad.any():
+        sc, rot, sh = (float(v) for v in cfg["sdm_spread"])
+        e = np.column_stack([rng.normal(0, sc, broad.sum()), rng.normal(0, np.deg2rad(rot), broad.sum()),
+                             rng.normal(0, sh, (broad.sum(), 2))])
+        cur[broad] = perturbed_inits(model.mean_shape, truth[broad], e, rng, jitter=0.0)
     d0 = np.array([shape_diagonal(s) for s in cur])
     clip = float(cfg["shape_clip"])
     ridge = float(cfg["sdm_ridge"])

@@ -1,0 +1,340 @@
+"""Accuracy and speed of emoreact's AAM against menpofit (HolisticAAM, Wiberg-IC and
+ProjectOut-IC) and dlib's 68-point ERT predictor, on the same images and initialisations.
+
+Data:
+  synthetic  the default ``[prepare]`` synthetic set (held-out test subjects vs exact landmarks);
+             emoreact and menpofit are built on its train split
+  real       the 140 faces in ``../shared/faces/images`` (imported 128×128 grey; their landmarks
+             are dlib's predictions, so errors are *agreement with dlib*); emoreact and menpofit
+             are built on the real train split and tested on val+test
+Initialisations, identical for every method: ``haar`` — the OpenCV Haar box (faces without a
+detection are left out for all), turned into a shape by emoreact's learned box template (the AAMs)
+or passed as the box itself (dlib); ``perturbed`` — the mean shape placed on the truth by a
+similarity, then moved by scale N(0, 5 %), rotation N(0, 4°) and shift N(0, 4 %) of the face size
+(dlib gets the box whose template shape best matches that init).
+
+Peers run in their own venvs under ``bench/.peers/`` created here: menpofit
+(``numpy<2 scipy<1.14 menpo==0.11.1 menpofit==0.7.1``) and dlib (``dlib-bin``, model from Debian's
+``libdlib-data``). If one cannot be installed the reason is printed and the rest still runs.
+
+Also: build time and peak memory (child-process max RSS) of ``emoreact`` model building for the
+default set and for 10× more faces (``--no-scaling`` skips it).
+
+Prints one JSON object. Usage: ``python bench/bench_aam.py [--quick] [--no-scaling] [--no-peers]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+PEERS = HERE / ".peers"
+RESULTS = HERE / "results"
+REAL = HERE.parent.parent / "shared" / "faces" / "images"
+DLIB_MODEL = Path("/usr/share/dlib/shape_predictor_68_face_landmarks.dat")
+MENPOFIT_PKGS = ["numpy<2", "scipy<1.14", "menpo==0.11.1", "menpofit==0.7.1"]
+DLIB_PKGS = ["numpy<2", "dlib-bin"]
+THRESHOLDS = [round(x, 3) for x in np.arange(0.01, 0.1001, 0.005)]
+
+MENPOFIT_WORKER = r'''
+import sys, time, warnings, json
+warnings.filterwarnings("ignore")
+import numpy as np
+import menpo.io
+from menpo.image import Image
+from menpo.shape import PointCloud
+from menpo.base import LazyList
+from menpofit.aam import HolisticAAM, LucasKanadeAAMFitter, WibergInverseCompositional, ProjectOutInverseCompositional
+from menpo.feature import no_op
+d = np.load(sys.argv[1], allow_pickle=False)
+def img(a, pts=None):
+    im = Image(a.astype(np.float64)[None] / 255.0)
+    if pts is not None:
+        im.landmarks["PTS"] = PointCloud(pts[:, ::-1].astype(np.float64))
+    return im
+t0 = time.perf_counter()
+train = [img(a, p) for a, p in zip(d["train_images"], d["train_landmarks"])]
+ns = [int(v) for v in d["n_shape"]]; na = [int(v) for v in d["n_appearance"]]
+aam = HolisticAAM(train, group="PTS", holistic_features=no_op, diagonal=float(d["diagonal"]),
+                  scales=(0.5, 1.0), max_shape_components=max(ns), max_appearance_components=max(na),
+                  verbose=False)
+build_s = time.perf_counter() - t0
+out = {"build_s": build_s}
+for name, cls in (("menpofit_wiberg", WibergInverseCompositional), ("menpofit_poic", ProjectOutInverseCompositional)):
+    fitter = LucasKanadeAAMFitter(aam, lk_algorithm_cls=cls, n_shape=ns, n_appearance=na)
+    for kind in ("haar", "perturbed"):
+        inits = d[f"init_{kind}"]; idx = d[f"idx_{kind}"]
+        res = np.zeros(inits.shape, np.float64); ms = np.zeros(len(idx))
+        for j, (i, s0) in enumerate(zip(idx, inits)):
+            im = img(d["test_images"][i])
+            t = time.perf_counter()
+            r = fitter.fit_from_shape(im, PointCloud(s0[:, ::-1].astype(np.float64)), max_iters=20)
+            ms[j] = (time.perf_counter() - t) * 1e3
+            res[j] = r.final_shape.points[:, ::-1]
+        out[f"{name}/{kind}/landmarks"] = res; out[f"{name}/{kind}/ms"] = ms
+np.savez(sys.argv[2], **out)
+'''
+
+DLIB_WORKER = r'''
+import sys, time
+import numpy as np
+import dlib
+d = np.load(sys.argv[1], allow_pickle=False)
+pred = dlib.shape_predictor(sys.argv[3])
+out = {}
+for kind in ("haar", "perturbed"):
+    boxes = d[f"box_{kind}"]; idx = d[f"idx_{kind}"]
+    res = np.zeros((len(idx), 68, 2)); ms = np.zeros(len(idx))
+    for j, (i, b) in enumerate(zip(idx, boxes)):
+        im = np.ascontiguousarray(d["test_images"][i])
+        rect = dlib.rectangle(int(round(b[0])), int(round(b[1])), int(round(b[0] + b[2])), int(round(b[1] + b[3])))
+        t = time.perf_counter()
+        s = pred(im, rect)
+        ms[j] = (time.perf_counter() - t) * 1e3
+        res[j] = [(p.x, p.y) for p in s.parts()]
+    out[f"dlib/{kind}/landmarks"] = res; out[f"dlib/{kind}/ms"] = ms
+np.savez(sys.argv[2], **out)
+'''
+
+
+def ensure_venv(name: str, packages: list[str], probe: str) -> tuple[Path | None, str]:
+    """Create ``bench/.peers/<name>`` with ``packages`` unless it already imports ``probe``."""
+    venv = PEERS / name
+    py = venv / "bin" / "python"
+    if py.exists() and subprocess.run([str(py), "-c", f"import {probe}"], capture_output=True).returncode == 0:
+        return py, "ok"
+    PEERS.mkdir(parents=True, exist_ok=True)
+    r = subprocess.run([sys.executable, "-m", "venv", str(venv)], capture_output=True, text=True)
+    if r.returncode:
+        return None, f"cannot create venv {venv}: {r.stderr.strip()[-300:]}"
+    r = subprocess.run([str(py), "-m", "pip", "install", "-q", *packages], capture_output=True, text=True)
+    if r.returncode:
+        return None, f"pip install {' '.join(packages)} failed: {r.stderr.strip()[-400:]}"
+    r = subprocess.run([str(py), "-c", f"import {probe}"], capture_output=True, text=True)
+    if r.returncode:
+        return None, f"installed but 'import {probe}' fails: {r.stderr.strip()[-300:]}"
+    return py, "ok"
+
+
+def ensure_dlib_model() -> str:
+    if DLIB_MODEL.exists():
+        return "ok"
+    if shutil.which("apt-get") is None:
+        return f"{DLIB_MODEL} missing and no apt-get to install libdlib-data"
+    for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", "libdlib-data"]):
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode:
+            return f"{' '.join(cmd)} failed: {r.stderr.strip()[-300:]}"
+    return "ok" if DLIB_MODEL.exists() else f"libdlib-data installed but {DLIB_MODEL} is absent"
+
+
+def summary(pred: np.ndarray, truth: np.ndarray, ms: np.ndarray) -> dict:
+    from emoreact.pipeline.aam import nme
+
+    e = np.atleast_1d(nme(pred, truth))
+    return {"n": int(e.size), "nme_mean": round(float(e.mean()), 5),
+            "nme_median": round(float(np.median(e)), 5),
+            "frac_below_0.08": round(float(np.mean(e < 0.08)), 4),
+            "ms_median": round(float(np.median(ms)), 3), "ms_mean": round(float(np.mean(ms)), 3),
+            "ced": [round(float(np.mean(e <= t)), 4) for t in THRESHOLDS]}
+
+
+def box_for_shape(model, shape: np.ndarray) -> np.ndarray:
+    """The box (x, y, w, h) whose template init best matches ``shape`` (least squares, w = h)."""
+    T = model.box_template
+    # shape ≈ T * w + (x, y): linear least squares in (w, x, y)
+    A = np.zeros((T.size, 3))
+    A[:, 0] = T.ravel()
+    A[0::2, 1] = 1
+    A[1::2, 2] = 1
+    w, x, y = np.linalg.lstsq(A, shape.ravel(), rcond=None)[0]
+    return np.array([x, y, w, w])
+
+
+def evaluate(name: str, ds_train, ds_test, cfg: dict, peers: dict, rng, args) -> dict:
+    from emoreact.pipeline import aam
+
+    tr = ds_train.indices("train")
+    va = ds_train.indices("val")
+    t0 = time.perf_counter()
+    model = aam.build_aam(ds_train.images[tr], ds_train.landmarks[tr], cfg, np.random.default_rng(3),
+                          val_images=ds_train.images[va] if va.size else None,
+                          val_landmarks=ds_train.landmarks[va] if va.size else None)
+    build_s = time.perf_counter() - t0
+    test = ds_test
+    idx_all = np.arange(test.n)
+    truth = test.landmarks.astype(np.float64)
+    # Haar inits, same for all
+    boxes, idx_h = [], []
+    for i in idx_all:
+        found = aam.detect_faces(test.images[i], **model.meta["detector"])
+        j = aam.match_box(found, truth[i])
+        if j >= 0:
+            boxes.append(found[j])
+            idx_h.append(i)
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
+    idx_h = np.asarray(idx_h, int)
+    init_h = np.stack([aam.init_shape_from_box(model, b) for b in boxes]) if len(idx_h) else np.zeros((0, 68, 2))
+    errs = np.column_stack([rng.normal(0, 0.05, test.n), rng.normal(0, np.deg2rad(4), test.n),
+                            rng.normal(0, 0.04, (test.n, 2))])
+    init_p = aam.perturbed_inits(model.mean_shape, truth, errs, rng, jitter=0.0)
+    box_p = np.stack([box_for_shape(model, s) for s in init_p])
+    out = {"faces": int(test.n), "haar_detected": int(len(idx_h)), "emoreact_build_s": round(build_s, 2),
+           "emoreact_plan": [p["algorithm"] for p in model.plan], "methods": {}}
+    inits = {"haar": (idx_h, init_h, boxes), "perturbed": (idx_all, init_p, box_p)}
+    plans = {"emoreact": None,
+             "emoreact_poic": [{"algorithm": "poic", "iterations": 20}] * len(model.scales),
+             "emoreact_aic": [{"algorithm": "aic", "iterations": 8}] * len(model.scales)}
+    for mname, plan in plans.items():
+        for kind, (idx, ini, _) in inits.items():
+            pred = np.zeros((len(idx), model.n_points, 2))
+            ms = np.zeros(len(idx))
+            for j, (i, s0) in enumerate(zip(idx, ini)):
+                r = aam.fit_aam(model, test.images[i], s0, plan=plan)
+                pred[j], ms[j] = r.landmarks, r.time_ms
+            out["methods"].setdefault(mname, {})[kind] = summary(pred, truth[idx], ms)
+    io = RESULTS / f"aam_{name}_io.npz"
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    sm = model.scales
+    np.savez(io, train_images=ds_train.images[tr], train_landmarks=ds_train.landmarks[tr],
+             test_images=test.images, diagonal=model.diagonal,
+             n_shape=[model.n_shape] * len(sm), n_appearance=[s.tex_modes.shape[1] for s in sm],
+             init_haar=init_h, idx_haar=idx_h, init_perturbed=init_p, idx_perturbed=idx_all,
+             box_haar=boxes, box_perturbed=box_p)
+    for peer, (py, script, extra) in peers.items():
+        if py is None:
+            continue
+        res_path = RESULTS / f"aam_{name}_{peer}.npz"
+        t0 = time.perf_counter()
+        r = subprocess.run([str(py), str(script), str(io), str(res_path), *extra],
+                           capture_output=True, text=True)
+        if r.returncode:
+            out.setdefault("peer_errors", {})[peer] = r.stderr.strip()[-600:]
+            continue
+        res = np.load(res_path)
+        if "build_s" in res:
+            out[f"{peer}_build_s"] = round(float(res["build_s"]), 2)
+        for key in res.files:
+            if key.endswith("/landmarks"):
+                meth, kind, _ = key.split("/")
+                idx = inits[kind][0]
+                out["methods"].setdefault(meth, {})[kind] = summary(res[key], truth[idx],
+                                                                    res[f"{meth}/{kind}/ms"])
+        out.setdefault("peer_seconds", {})[peer] = round(time.perf_counter() - t0, 1)
+    # ratios against emoreact's default
+    base = out["methods"]["emoreact"]
+    for meth, kinds in out["methods"].items():
+        for kind, s in kinds.items():
+            if meth != "emoreact" and kind in base:
+                s["ms_ratio_vs_emoreact"] = round(s["ms_median"] / max(base[kind]["ms_median"], 1e-9), 2)
+                s["nme_ratio_vs_emoreact"] = round(s["nme_mean"] / max(base[kind]["nme_mean"], 1e-9), 3)
+    return out
+
+
+def build_child(path: str) -> None:
+    """Child process: build from a dataset.h5 with the default config; print seconds and peak RSS."""
+    from emoreact.pipeline import aam
+    from emoreact.pipeline.config import load_config
+    from emoreact.pipeline.dataset import read_dataset
+
+    t0 = time.perf_counter()
+    ds = read_dataset(path)
+    tr, va = ds.indices("train"), ds.indices("val")
+    t1 = time.perf_counter()
+    aam.build_aam(ds.images[tr], ds.landmarks[tr], load_config()["fit_aam"], np.random.default_rng(3),
+                  val_images=ds.images[va], val_landmarks=ds.landmarks[va])
+    t2 = time.perf_counter()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"faces": int(ds.n), "train_faces": int(tr.size), "read_s": round(t1 - t0, 2),
+                      "build_s": round(t2 - t1, 2), "peak_rss_mb": round(peak, 1),
+                      "images_mb": round(ds.images.nbytes / 2**20, 1)}))
+
+
+def scaling(cfg_prepare: dict, factor: int) -> dict:
+    from emoreact.pipeline.dataset import write_dataset
+    from emoreact.pipeline.faces import render_dataset
+
+    out = {}
+    for mult in (1, factor):
+        c = dict(cfg_prepare)
+        c["subjects"] = int(c["subjects"]) * mult
+        path = RESULTS / f"aam_scaling_{mult}x.h5"
+        if not path.exists():
+            ds = render_dataset(c, np.random.default_rng(1))
+            write_dataset(path, ds, config={"prepare": c}, seed=0)
+            del ds
+        r = subprocess.run([sys.executable, __file__, "_build", str(path)], capture_output=True, text=True)
+        out[f"{mult}x"] = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else \
+            {"error": r.stderr.strip()[-500:]}
+    return out
+
+
+def main() -> None:
+    if len(sys.argv) == 3 and sys.argv[1] == "_build":
+        build_child(sys.argv[2])
+        return
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer synthetic subjects (10) for a smoke run")
+    ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--no-scaling", action="store_true")
+    ap.add_argument("--no-real", action="store_true")
+    args = ap.parse_args()
+
+    from emoreact.pipeline.config import load_config
+    from emoreact.pipeline.faces import render_dataset
+    from emoreact.pipeline.importers import import_dataset
+
+    config = load_config()
+    cfg = config["fit_aam"]
+    report: dict = {"bench": "aam", "peers": {}}
+    peers: dict = {}
+    if not args.no_peers:
+        PEERS.mkdir(parents=True, exist_ok=True)
+        (PEERS / "menpofit_worker.py").write_text(MENPOFIT_WORKER)
+        (PEERS / "dlib_worker.py").write_text(DLIB_WORKER)
+        py, why = ensure_venv("menpofit", MENPOFIT_PKGS, "menpofit")
+        report["peers"]["menpofit"] = why
+        peers["menpofit"] = (py, PEERS / "menpofit_worker.py", [])
+        py, why = ensure_venv("dlib", DLIB_PKGS, "dlib")
+        model_state = ensure_dlib_model()
+        report["peers"]["dlib"] = why if why != "ok" else ("ok" if model_state == "ok" else model_state)
+        peers["dlib"] = (py if why == "ok" and model_state == "ok" else None, PEERS / "dlib_worker.py",
+                         [str(DLIB_MODEL)])
+        for k, v in report["peers"].items():
+            if v != "ok":
+                print(f"bench_aam: peer {k} unavailable: {v}", file=sys.stderr)
+    prep = dict(config["prepare"])
+    if args.quick:
+        prep["subjects"] = 10
+    ds = render_dataset(prep, np.random.default_rng(1))
+    report["synthetic"] = evaluate("synthetic", ds, ds.select(ds.indices("test")), cfg, peers,
+                                   np.random.default_rng(11), args)
+    if not args.no_real:
+        if REAL.is_dir():
+            real = import_dataset("pts", REAL, np.random.default_rng(0))
+            held = np.concatenate([real.indices("val"), real.indices("test")])
+            report["real"] = evaluate("real", real, real.select(held), cfg, peers,
+                                      np.random.default_rng(12), args)
+            report["real"]["note"] = "landmarks are dlib predictions: NME here is agreement with dlib"
+        else:
+            report["real"] = {"skipped": f"{REAL} not found"}
+    if not args.no_scaling:
+        report["build_scaling"] = scaling(prep, 10)
+    print(json.dumps(report, indent=1))
+
+
+if __name__ == "__main__":
+    main()
