@@ -146,7 +146,8 @@ def fastest_duration(model: pin.Model, limits: Limits, plan: GesturePlan, rate: 
             break
         lo = hi
     if best is None:
-        raise LimitViolation(f"{plan.kind} gesture: no duration up to {max_duration:g} s passes "
+        at = "" if math.isnan(level) else f" at level {level:g}"
+        raise LimitViolation(f"{plan.kind} gesture{at}: no duration up to {max_duration:g} s passes "
                              f"({tr.report.worst}); retiming cannot fix it")
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
