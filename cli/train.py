@@ -132,6 +132,7 @@ def _sweep(ctx: RunContext, cfg: dict, features: Path, sweep: str, full: bool,
         markdown_table,
         plot_convergence,
         run_cells,
+        runs_csv,
         summarise,
     )
 
@@ -178,7 +179,8 @@ def _sweep(ctx: RunContext, cfg: dict, features: Path, sweep: str, full: bool,
     (out_dir / f"{sweep}.csv").write_text(csv_table(sweep, rows), encoding="utf-8")
     md = markdown_table(sweep, rows)
     (out_dir / f"{sweep}.md").write_text(md, encoding="utf-8")
-    written = [f"{sweep}.csv", f"{sweep}.md"]
+    (out_dir / f"{sweep}_runs.csv").write_text(runs_csv(sweep, cells, results), encoding="utf-8")
+    written = [f"{sweep}.csv", f"{sweep}.md", f"{sweep}_runs.csv"]
     if sweep == "table2":
         plot_convergence(cells, results, out_dir / "fig19_de_convergence.png")
         written.append("fig19_de_convergence.png")

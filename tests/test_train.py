@@ -198,6 +198,7 @@ def test_metrics_definitions():
     assert m["accuracy3"] == pytest.approx(100 * 4 / 6)
     assert m["mae"] == pytest.approx(np.abs(pred - y).mean())
     assert m["subjects"] == 2
+    assert evaluate(np.array([1.0, 3.5]), np.array([2.5, 3.0]))["within1"] == pytest.approx(50.0)
 
 
 def test_model_round_trip_and_layout_check(tmp_path):
@@ -316,6 +317,8 @@ def test_cli_sweeps_write_tables_and_skip_when_current(tmp_path):
     csv = (sweep / "table2.csv").read_text().splitlines()
     assert len(csv) == 1 + 16 and csv[0].startswith("population,generations,paper_success")
     assert (sweep / "fig19_de_convergence.png").stat().st_size > 1000
+    runs = (sweep / "table2_runs.csv").read_text().splitlines()
+    assert len(runs) == 1 + 16 * 2 and runs[0].startswith("population,generations,seed")
     assert "up to date" in _run([*base, "--sweep", "table2"]).output
     r = _run([*base, "--sweep", "compare"])
     assert r.exit_code == 0, r.output

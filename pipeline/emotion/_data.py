@@ -189,7 +189,8 @@ def evaluate(pred: np.ndarray, y: np.ndarray, subject: np.ndarray | None = None)
     -------
     dict
         ``n``, ``mae``, ``success`` (%), ``accuracy3`` (%), ``confusion3`` (3x3 list, rows true
-        sad/neutral/happy, columns predicted), ``rmse``, and with ``subject``: ``subjects``,
+        sad/neutral/happy, columns predicted), ``rmse``, ``within1`` (% with error <= 1 level, a
+        looser reading of "success" shown for comparison only), and with ``subject``: ``subjects``,
         ``subject_mae_mean/std/min/max``, ``subject_success_mean/std``.
     """
     pred = np.asarray(pred, dtype=np.float64)
@@ -208,6 +209,7 @@ def evaluate(pred: np.ndarray, y: np.ndarray, subject: np.ndarray | None = None)
         "rmse": float(np.sqrt(np.mean((pred - y) ** 2))),
         "success": float(100.0 * hit.mean()),
         "accuracy3": float(100.0 * (tc == pc).mean()),
+        "within1": float(100.0 * (err <= 1.0).mean()),
         "confusion3": conf.tolist(),
     }
     if subject is not None:

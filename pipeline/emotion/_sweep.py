@@ -26,7 +26,7 @@ from ._data import FeatureSplits
 from ._model import TrainSettings, settings_from_config, train_emotion
 
 __all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "SWEEPS", "build_cells", "run_cells", "summarise",
-           "plot_convergence",
+           "plot_convergence", "runs_csv",
            "markdown_table", "csv_table"]
 
 SWEEPS = ("table1", "table2", "compare")
@@ -134,6 +134,7 @@ def _run_one(task: tuple[int, int, TrainSettings, int]) -> dict:
     test = model.metrics["test"]
     return {"cell": cell, "rep": rep, "seed": seed, "mae": test.get("mae", np.nan),
             "success": test.get("success", np.nan), "accuracy3": test.get("accuracy3", np.nan),
+            "within1": test.get("within1", np.nan),
             "val_mae": model.metrics["val"].get("mae", np.nan),
             "seconds": model.metrics["info"]["train_seconds"],
             "steps": int(model.curve["train"].size - 1),
@@ -200,7 +201,7 @@ def summarise(cells: list[dict], results: list[dict]) -> list[dict]:
         rs = [r for r in results if r["cell"] == c]
         row = {"key": cell["key"], "label": cell["label"], "paper": cell["paper"],
                "mark": cell["mark"], "n_seeds": len(rs)}
-        for m in ("success", "mae", "accuracy3", "val_mae", "seconds", "steps"):
+        for m in ("success", "mae", "accuracy3", "within1", "val_mae", "seconds", "steps"):
             v = np.array([r[m] for r in rs], dtype=np.float64)
             row[f"{m}_mean"] = float(np.mean(v))
             row[f"{m}_std"] = float(np.std(v, ddof=1)) if v.size > 1 else 0.0
@@ -216,7 +217,8 @@ def _key_columns(sweep: str) -> list[str]:
 def csv_table(sweep: str, rows: list[dict]) -> str:
     """CSV text: key columns, the paper's success (%), and our means and stds."""
     cols = ["success_mean", "success_std", "mae_mean", "mae_std", "accuracy3_mean",
-            "accuracy3_std", "val_mae_mean", "seconds_mean", "steps_mean", "n_seeds"]
+            "accuracy3_std", "within1_mean", "within1_std", "val_mae_mean", "seconds_mean",
+            "steps_mean", "n_seeds"]
     lines = [",".join(_key_columns(sweep) + ["paper_success"] + cols + ["note"])]
     for r in rows:
         key = [str(k) for k in r["key"]]
@@ -227,22 +229,35 @@ def csv_table(sweep: str, rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def runs_csv(sweep: str, cells: list[dict], results: list[dict]) -> str:
+    """CSV text with one line per (cell, seed) run: the raw numbers behind the summary."""
+    cols = ["success", "mae", "accuracy3", "within1", "val_mae", "seconds", "steps"]
+    lines = [",".join(_key_columns(sweep) + ["seed"] + cols)]
+    for r in sorted(results, key=lambda r: (r["cell"], r["rep"])):
+        key = [str(k) for k in cells[r["cell"]]["key"]]
+        lines.append(",".join(key + [str(r["seed"])] + [f"{float(r[c]):.6g}" for c in cols]))
+    return "\n".join(lines) + "\n"
+
+
 def markdown_table(sweep: str, rows: list[dict]) -> str:
     """Markdown: each cell mean ± std over seeds beside the paper's number."""
     k1, k2 = _key_columns(sweep)
-    head = f"| {k1} | {k2} | paper Success (%) | Success (%) | MAE | 3-class acc (%) | s / run |"
-    lines = [head, "|" + "---|" * 7]
+    head = (f"| {k1} | {k2} | paper Success (%) | Success (%) | MAE | 3-class acc (%) | "
+            f"within 1 level (%) | s / run |")
+    lines = [head, "|" + "---|" * 8]
     for r in rows:
         paper = "" if r["paper"] is None else f"{r['paper']:.2f}"
         a, b = r["key"]
         lines.append(
             f"| {a}{r['mark']} | {b} | {paper} | {r['success_mean']:.1f} ± {r['success_std']:.1f}"
             f" | {r['mae_mean']:.3f} ± {r['mae_std']:.3f} | {r['accuracy3_mean']:.1f} ± "
-            f"{r['accuracy3_std']:.1f} | {r['seconds_mean']:.2f} |")
+            f"{r['accuracy3_std']:.1f} | {r['within1_mean']:.1f} | {r['seconds_mean']:.2f} |")
     n = rows[0]["n_seeds"] if rows else 0
     lines.append("")
-    lines.append(f"Mean ± std over {n} seeds on the same subject-disjoint split; Success = rounded "
-                 f"prediction equals rounded label (held-out test subjects).")
+    lines.append(f"Mean ± std over {n} seeds on the same subject-disjoint split, held-out test "
+                 f"subjects. Success = rounded (half up) prediction equals rounded label; 3-class: "
+                 f"sad < 2.5 <= neutral <= 3.5 < happy; within 1 level: |error| <= 1 (a looser "
+                 f"reading of the seed's undefined \"Success\", for comparison only).")
     if sweep == "compare":
         lines.extend(_compare_verdict(rows))
     if any(r["mark"] for r in rows):
