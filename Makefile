@@ -31,7 +31,9 @@ reproduce: install
 	$(BIN)/emoreact --out $(OUT) train --sweep table1
 	$(BIN)/emoreact --out $(OUT) train --sweep table2
 	$(BIN)/emoreact --out $(OUT) train --sweep compare
-	# [xinren]
+	$(BIN)/emoreact --out $(OUT) xinren collect
+	$(BIN)/emoreact --out $(OUT) xinren fit-fk
+	$(BIN)/emoreact --out $(OUT) xinren imitate
 	$(BIN)/emoreact --out $(OUT) trajectory build
 	$(BIN)/emoreact --out $(OUT) trajectory export --level 5.0 --format ros
 	$(BIN)/emoreact --out $(OUT) trajectory export --level 1.0 --format csv

@@ -61,8 +61,8 @@ def energy_features(c: np.ndarray, c0: np.ndarray) -> np.ndarray:
     return d * np.abs(d)
 
 
-def _signed_sqrt(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    a = np.abs(z) + _ETA
+def _signed_sqrt(z: np.ndarray, eta: float = _ETA) -> tuple[np.ndarray, np.ndarray]:
+    a = np.abs(z) + eta
     r = np.sqrt(a)
     return z / r, (0.5 * np.abs(z) + _ETA) / (a * r)
 
@@ -161,7 +161,8 @@ class FKModel:
         out = self.predict_flat(c).reshape(-1, N_POINTS, 2)
         return out[0] if np.ndim(c) == 1 else out
 
-    def value_and_jacobian(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def value_and_jacobian(self, c: np.ndarray,
+                           eta: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``Psi(c)`` and its analytic Jacobian ``dPsi/dc``.
 
         For the energy model this is the seed's ``dPsi_l/dc_j`` below Eq. (17):
@@ -170,6 +171,11 @@ class FKModel:
         Parameters
         ----------
         c : ndarray, shape (7,) or (N, 7)
+        eta : float, optional
+            Energy model only: smoothing of the signed root in px^2 (default 1e-8). The IK uses a
+            larger one (``sqrt_eta``) so that coordinates that hardly move (``|z| ~ 0``, where
+            ``sqrt`` has an infinite slope) do not stall the solver; it changes ``Psi`` by less
+            than ``sqrt(eta)`` px only where a coordinate moves less than about that.
 
         Returns
         -------
@@ -178,11 +184,16 @@ class FKModel:
         """
         c = np.asarray(c, dtype=float)
         single = c.ndim == 1
-        x = (np.atleast_2d(c) - self.c0) / _SCALE
         p = self.params
+        if single and self.kind == "energy":  # the IK's hot path: one vector, no broadcasting
+            x1 = (c - self.c0) / _SCALE
+            a = p["A"]
+            val, dz = _signed_sqrt(a @ (x1 * np.abs(x1)), _ETA if eta is None else eta)
+            return self._s0f + val, (dz[:, None] * a) * ((2.0 / _SCALE) * np.abs(x1))
+        x = (np.atleast_2d(c) - self.c0) / _SCALE
         if self.kind == "energy":
             z = (x * np.abs(x)) @ p["A"].T  # (N, 96)
-            val, dz = _signed_sqrt(z)
+            val, dz = _signed_sqrt(z, _ETA if eta is None else eta)
             jac = dz[:, :, None] * p["A"][None] * (2.0 * np.abs(x) / _SCALE)[:, None, :]
             val = self._s0f + val
         elif self.kind == "linear":

@@ -52,7 +52,7 @@ __all__ = ["IK_SOLVERS", "ik_config", "predictor_weights", "predict_servo", "ik_
 
 IK_SOLVERS = ("gn", "lbfgsb", "penalty")
 
-_IK_DEFAULTS = {"g": 0.6, "poly_degree": 1, "shape_scale": 1.0, "servo_scale": 5.0, "window": 10, "solver": "gn", "gn_max_iter": 50, "gn_tol": 1e-2, "gamma": 0.1,
+_IK_DEFAULTS = {"g": 0.6, "poly_degree": 1, "shape_scale": 1.0, "servo_scale": 5.0, "window": 10, "solver": "gn", "gn_max_iter": 50, "gn_tol": 1e-2, "sqrt_eta": 1e-2, "gamma": 0.1,
                 "epsilon": 1e-4, "max_penalty_rounds": 12, "max_inner": 2000, "feas_tol": 1e-3,
                 "lbfgsb_max_iter": 200}
 
@@ -96,8 +96,8 @@ def predict_servo(history: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 def ik_objective(fk: FKModel, c: np.ndarray, target: np.ndarray, phi: np.ndarray | None,
-                 g: float, shape_scale: float = 1.0,
-                 servo_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                 g: float, shape_scale: float = 1.0, servo_scale: float = 1.0,
+                 eta: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``J`` and ``dJ/dC`` of Eq. (14)/(17) for one or many problems.
 
     Parameters
@@ -109,13 +109,15 @@ def ik_objective(fk: FKModel, c: np.ndarray, target: np.ndarray, phi: np.ndarray
     g : float
     shape_scale, servo_scale : float
         Units of the two terms (px and servo counts), see the module docstring.
+    eta : float, optional
+        Smoothing of the energy model's signed root (see :meth:`FKModel.value_and_jacobian`).
 
     Returns
     -------
     value : float or ndarray (N,)
     gradient : ndarray, like ``c``
     """
-    psi, jac = fk.value_and_jacobian(c)
+    psi, jac = fk.value_and_jacobian(c, eta)
     r = (target - psi) / shape_scale
     val = g * np.sum(r * r, axis=-1)
     grad = (-2.0 * g / shape_scale) * np.einsum("...lj,...l->...j", jac, r)
@@ -136,7 +138,8 @@ def _safe_start(fk: FKModel, x0: np.ndarray) -> np.ndarray:
 
 
 def _lbfgsb(fk, target, phi, g, x0, cfg):
-    res = minimize(lambda c: ik_objective(fk, c, target, phi, g, cfg['shape_scale'], cfg['servo_scale']), x0, jac=True,
+    res = minimize(lambda c: ik_objective(fk, c, target, phi, g, cfg['shape_scale'], cfg['servo_scale'],
+                                        cfg['sqrt_eta']), x0, jac=True,
                    method="L-BFGS-B", bounds=[(0.0, 255.0)] * x0.shape[-1],
                    options={"maxiter": int(cfg["lbfgsb_max_iter"]), "ftol": 1e-10, "gtol": 1e-6})
     return np.clip(res.x, 0.0, 255.0), int(res.nit)
@@ -147,12 +150,13 @@ def _gn(fk, target, phi, g, x0, cfg):
     ws = np.sqrt(g) / cfg["shape_scale"]
     wc2 = (1.0 - g) / cfg["servo_scale"] ** 2 if phi is not None else 0.0
     x = np.array(x0, dtype=float)
+    eta = float(cfg["sqrt_eta"])
 
     def cost(psi, c):
         r = ws * (target - psi)
         return r @ r + (wc2 * np.sum((c - phi) ** 2) if wc2 else 0.0)
 
-    psi, jac = fk.value_and_jacobian(x)
+    psi, jac = fk.value_and_jacobian(x, eta)
     f = cost(psi, x)
     lam = 1e-3
     eye = np.eye(x.shape[0])
@@ -164,18 +168,25 @@ def _gn(fk, target, phi, g, x0, cfg):
         free = ~(((x <= 0.0) & (grad > 0)) | ((x >= 255.0) & (grad < 0)))
         if not free.any():
             break
-        hf = h[np.ix_(free, free)]
+        all_free = free.all()
+        hf = h if all_free else h[np.ix_(free, free)]
+        dg = np.diag(hf) + 1e-9
         step = np.zeros_like(x)
         done = False
         while True:
+            a = hf.copy()
+            a.flat[:: len(a) + 1] += lam * dg
             try:
-                step[free] = np.linalg.solve(hf + lam * (np.diag(np.diag(hf)) + 1e-9 * np.eye(len(hf))),
-                                             -grad[free])
+                sol = np.linalg.solve(a, -(grad if all_free else grad[free]))
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
+            if all_free:
+                step = sol
+            else:
+                step[free] = sol
             xn = np.clip(x + step, 0.0, 255.0)
-            psin, jacn = fk.value_and_jacobian(xn)
+            psin, jacn = fk.value_and_jacobian(xn, eta)
             fn = cost(psin, xn)
             if fn <= f:
                 moved = np.max(np.abs(xn - x))
@@ -210,7 +221,7 @@ def _penalty_gd(fk, target, phi, g, x0, cfg):
             idx = np.flatnonzero(moving)
             cc = c[idx]
             _, grad = ik_objective(fk, cc, tgt[idx], None if ph is None else ph[idx], g,
-                                   cfg['shape_scale'], cfg['servo_scale'])
+                                   cfg['shape_scale'], cfg['servo_scale'], cfg['sqrt_eta'])
             over, under = np.maximum(cc - 255.0, 0.0), np.maximum(-cc, 0.0)
             outside = (over > 0) | (under > 0)
             grad = grad + 2.0 * r_k * (over - under)
