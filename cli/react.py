@@ -1,0 +1,209 @@
+"""``emoreact react VIDEO``: read the face's emotion frame by frame and plan both robots.
+
+Writes ``<out>/react/<video-stem>/``: ``annotated.mp4``, ``level.png``, ``frames.csv`` and, last,
+``reaction.h5`` (so a run that stops early never leaves a result that looks complete).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..pipeline.artefacts import input_record, is_current, read_artefact, write_artefact
+from ..pipeline.errors import ArtefactError, ConfigError, InputError
+from ._context import RunContext
+
+SCHEMA = "emoreact.reaction"
+TRUTH_SCHEMA = "emoreact.video_truth"
+
+#: artefact option -> (default file under <out>, the command that makes it)
+MODELS = {
+    "aam": ("aam.h5", "emoreact fit-aam"),
+    "model": ("model.h5", "emoreact train"),
+    "trajectories": ("trajectories.h5", "emoreact trajectory build"),
+    "fk": ("xinren_fk.h5", "emoreact xinren collect && emoreact xinren fit-fk"),
+}
+
+
+def _model_path(ctx: RunContext, key: str, given: str | None) -> Path:
+    name, command = MODELS[key]
+    p = Path(given) if given else ctx.path(name)
+    if not p.is_file():
+        how = f"make it with `{command}`" if not given else f"check --{key}, or make one with `{command}`"
+        raise ArtefactError(f"{p}: missing ({how})")
+    return p
+
+
+def _truth_beside(video: Path, n: int) -> np.ndarray | None:
+    """The per-frame true level of a synthetic video (``<stem>.h5`` beside it), if present."""
+    p = video.with_suffix(".h5")
+    if video.is_dir() or not p.is_file():
+        return None
+    try:
+        art = read_artefact(p, TRUTH_SCHEMA, None, names=["level"])
+    except ArtefactError:
+        return None
+    lv = np.asarray(art["level"], dtype=np.float64)
+    return lv[:n] if lv.shape[0] >= n else None
+
+
+@click.command("react")
+@click.argument("video", type=click.Path(path_type=Path))
+@click.option("--aam", "aam_path", default=None, help="AAM artefact (default <out>/aam.h5).")
+@click.option("--model", "model_path", default=None,
+              help="Emotion network (default <out>/model.h5).")
+@click.option("--trajectories", "traj_path", default=None,
+              help="HOAP-3 gesture library (default <out>/trajectories.h5).")
+@click.option("--fk", "fk_path", default=None,
+              help="XIN-REN forward-kinematics model (default <out>/xinren_fk.h5).")
+@click.option("--smoothing", type=click.Choice(["kalman", "exponential", "none"]), default=None,
+              help="Level filter [react] smoothing.")
+@click.option("--fps", "folder_fps", type=float, default=None,
+              help="Frame rate of a folder of images [react] folder_fps.")
+@click.option("--max-frames", type=int, default=None, help="Read at most N frames (0 = all).")
+@click.option("--no-video", is_flag=True, help="Skip annotated.mp4.")
+@click.option("--force", is_flag=True, help="Redo even if reaction.h5 is up to date.")
+@click.pass_obj
+def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path, smoothing,
+          folder_fps, max_frames, no_video, force) -> None:
+    """React to VIDEO (any video OpenCV decodes, or a folder of frames).
+
+    \b
+    Per frame: Haar face detection, AAM tracking, features, the network's level; the level is
+    smoothed; the HOAP-3 gesture (kind and speed from the level) is planned and verified, and the
+    XIN-REN servo series imitates the face. Writes <out>/react/<stem>/.
+    """
+    cfg = ctx.stage_config("react", {"smoothing": smoothing, "folder_fps": folder_fps,
+                                     "max_frames": max_frames,
+                                     "annotate": False if no_video else None})
+    if int(cfg["max_frames"]) < 0:
+        raise ConfigError(f"--max-frames must be >= 0, got {cfg['max_frames']}")
+    from ..pipeline import react as R
+
+    info = R.probe_video(video, float(cfg["folder_fps"]))  # bad video: one line, before any work
+    paths = {k: _model_path(ctx, k, g) for k, g in
+             (("aam", aam_path), ("model", model_path), ("trajectories", traj_path),
+              ("fk", fk_path))}
+    stem = info.path.name if info.kind == "folder" else info.path.stem
+    folder = ctx.path("react", stem)
+    out_h5 = folder / "reaction.h5"
+    inputs = ([info.path] if info.kind == "video" else []) + list(paths.values())
+    full_cfg = {"react": cfg}
+    if (not force and info.kind == "video"
+            and is_current(out_h5, SCHEMA, full_cfg, inputs, ctx.seed)):
+        ctx.echo(f"{out_h5}: up to date (use --force to redo)")
+        return
+    out_h5.unlink(missing_ok=True)  # an old result must not sit beside half-new outputs
+
+    from ..pipeline import aam as A
+    from ..pipeline import hoap3 as H
+    from ..pipeline import xinren as X
+    from ..pipeline.emotion import load_emotion_model
+
+    aam = A.load_aam(paths["aam"])
+    net = load_emotion_model(paths["model"])
+    net.check_layout(list(A.FEATURE_NAMES))
+    library = H.load_library(paths["trajectories"])
+    robot = H.load_robot(library.cfg.get("urdf") or None, float(library.cfg["armature"]))
+    fk = X.load_fk(paths["fk"])
+
+    limit = int(cfg["max_frames"]) or None
+    n_expected = min(info.n_frames, limit) if limit else info.n_frames
+    tracker = R.GuardedTracker(aam, {k: cfg[k] for k in R.TRACK_KEYS})
+    lost = tracker.lost_residual
+    frames = ctx.progress(R.iter_frames(info.path, float(cfg["folder_fps"]), limit),
+                          total=n_expected, desc=f"react {stem}", unit="frame")
+    per = R.perceive(frames, tracker, net, lost_residual=lost, features_fn=A.shape_features)
+    fps = info.fps
+    n = per.n_frames
+    t_plan = time.perf_counter()
+    smoothed = R.smooth_level(per.raw_level, fps, cfg)
+    law, cache = R.gesture_law(library, robot)
+    sched = R.schedule_reactions(smoothed, per.face_found, fps, law)
+    hoap = R.plan_hoap3(sched, cache, library, robot)
+    xin = R.imitate_face(per.landmarks, per.face_found, smoothed, fk,
+                         band=tuple(float(b) for b in library.cfg["neutral_band"]),
+                         xcfg=_xinren_config(ctx, paths["fk"]), fps=fps, rng=ctx.rng(7),
+                         min_neutral=int(cfg["neutral_min_frames"]))
+    plan_seconds = time.perf_counter() - t_plan
+    band = tuple(float(b) for b in library.cfg["neutral_band"])
+    truth = _truth_beside(info.path, n)
+
+    folder.mkdir(parents=True, exist_ok=True)
+    if cfg["annotate"]:
+        _write_video(ctx, R, info, folder / "annotated.mp4", per, smoothed, sched, hoap, xin,
+                     band, robot, limit)
+    R.plot_level(folder / "level.png", per.time, per.raw_level, smoothed, sched, band,
+                 truth=truth, title=f"{info.path.name}: emotion level and HOAP-3 gestures")
+    R.write_frames_csv(folder / "frames.csv", R.frame_columns(per, smoothed, sched, hoap, xin))
+    arrays, units, attrs = R.reaction_arrays(per, smoothed, sched, hoap, xin)
+    attrs.update({"video": str(info.path), "video_kind": info.kind, "fps": fps, "n_frames": n,
+                  "width": info.width, "height": info.height, "neutral_band": list(band),
+                  "lost_residual": lost, "perception_seconds": per.seconds,
+                  "perception_fps": n / per.seconds if per.seconds > 0 else math.nan,
+                  "plan_seconds": plan_seconds,
+                  "models": {k: str(p) for k, p in paths.items()}})
+    if truth is not None:
+        attrs["truth_mae_smoothed"] = float(np.nanmean(np.abs(smoothed - truth)))
+    write_artefact(out_h5, SCHEMA, arrays, attrs=attrs, units=units, config=full_cfg,
+                   seed=ctx.seed, inputs=[input_record(p) for p in inputs])
+    found = int(per.face_found.sum())
+    kinds = [g.kind for g in sched.gestures]
+    msg = (f"wrote {folder}/: {n} frames, face in {found} ({100.0 * found / n:.0f} %), "
+           f"perception {n / per.seconds:.0f} frames/s; {kinds.count('sad')} sad and "
+           f"{kinds.count('happy')} happy gesture(s), "
+           f"{'all verified' if hoap.ok.all() else f'{int((~hoap.ok).sum())} failing verification'}"
+           f"; XIN-REN G^S {xin.metrics['G_S']:.1f} G^T {xin.metrics['G_T']:.1f} "
+           f"G^D {xin.metrics['G_D']:.1f} %")
+    if truth is not None:
+        msg += f"; MAE vs truth {attrs['truth_mae_smoothed']:.3f}"
+    ctx.echo(msg)
+
+
+def _xinren_config(ctx: RunContext, fk_path: Path) -> dict:
+    """The ``[xinren]`` section the FK model was fitted with (so the simulated robot face that
+    plays the servos is the one the model learned), else the current one."""
+    import tomllib
+
+    from ..pipeline.artefacts import read_header
+
+    try:
+        stored = tomllib.loads(read_header(fk_path)["config"]).get("xinren")
+    except (tomllib.TOMLDecodeError, ArtefactError):
+        stored = None
+    current = ctx.stage_config("xinren")
+    return {**current, **stored} if isinstance(stored, dict) else current
+
+
+def _write_video(ctx, R, info, path, per, smoothed, sched, hoap, xin, band, robot, limit) -> None:
+    from ..pipeline.hoap3 import arm_joint_indices, head_joint_indices
+
+    il, ir = arm_joint_indices(robot, "left"), arm_joint_indices(robot, "right")
+    ih = head_joint_indices(robot)
+    frames = ctx.progress(R.iter_frames(info.path, info.fps, limit), total=per.n_frames,
+                          desc="annotated.mp4", unit="frame")
+    with R.VideoSink(path, info.fps) as sink:
+        for fr in frames:
+            i = fr.index
+            if i >= per.n_frames:
+                break
+            gi = int(sched.gesture[i])
+            g = sched.gestures[gi] if gi >= 0 else None
+            head = np.zeros(3)
+            head[: ih.size] = hoap.q[i, ih]
+            sink.write(R.annotate_frame(
+                fr.image, landmarks=per.landmarks[i] if per.face_found[i] else None,
+                box=per.box[i] if per.face_found[i] else None, raw=float(per.raw_level[i]),
+                smoothed=float(smoothed[i]), band=band, gesture=None if g is None else g.kind,
+                clock=float(sched.clock[i]) if g is not None else 0.0,
+                duration=g.duration if g is not None else 0.0, hold=bool(sched.hold[i]),
+                q_left=hoap.q[i, il], q_right=hoap.q[i, ir], head=head, servos=xin.servos[i],
+                time_s=fr.time, verdict="" if g is None else ("ok" if hoap.ok[gi] else "LIMIT")))
+        if sink.n_frames != per.n_frames:
+            raise InputError(f"{info.path}: decoded {sink.n_frames} frames on the second pass, "
+                             f"{per.n_frames} on the first")
+        sink.close()

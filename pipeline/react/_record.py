@@ -1,0 +1,86 @@
+"""What ``reaction.h5`` and ``frames.csv`` hold: the per-frame record of a react run.
+
+``reaction.h5`` (schema ``emoreact.reaction`` v1), per frame (n): ``time`` s, ``box`` (n, 4) px,
+``landmarks`` (n, 68, 2) px, ``residual`` (fit quality), ``converged``, ``face_found``,
+``detected`` (Haar ran), ``iterations``, ``features`` (n, F) with attribute ``names``,
+``raw_level``, ``smoothed_level``; ``schedule/gesture`` (index into ``gestures/*`` or −1),
+``schedule/clock`` s, ``schedule/hold``; per gesture (G): ``gestures/kind``, ``level``,
+``duration``, ``nominal_duration``, ``start``, ``stop``, ``completed``, ``ok``, ``verdict``,
+``peak_torque`` / ``rms_torque`` / ``torque_margin`` (G, nv) N m; the HOAP-3 plan per frame
+``hoap3/q``, ``qd``, ``qdd``, ``tau`` (n, nv) and ``hoap3/joint_names``; the XIN-REN series
+``xinren/servos`` (n, 7), ``xinren/targets`` and ``xinren/robot`` (n, 48, 2),
+``xinren/neutral68``; root attributes ``xinren_G_S``, ``xinren_G_T``, ``xinren_G_D`` (%).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._run import HoapPlan, Perception
+from ._schedule import ReactionSchedule
+from ._xinren import XinrenPlan
+
+__all__ = ["reaction_arrays", "frame_columns"]
+
+
+def reaction_arrays(per: Perception, smoothed: np.ndarray, sched: ReactionSchedule,
+                    hoap: HoapPlan, xin: XinrenPlan) -> tuple[dict, dict, dict]:
+    """``(arrays, units, attrs)`` for :func:`emoreact.pipeline.artefacts.write_artefact`."""
+    gs = sched.gestures
+    arrays = {
+        "time": per.time, "box": per.box, "landmarks": per.landmarks, "residual": per.residual,
+        "converged": per.converged, "face_found": per.face_found, "detected": per.detected,
+        "iterations": per.iterations, "features": per.features,
+        "raw_level": per.raw_level, "smoothed_level": np.asarray(smoothed, np.float32),
+        "schedule/gesture": sched.gesture, "schedule/clock": sched.clock,
+        "schedule/hold": sched.hold,
+        "gestures/kind": np.array([g.kind for g in gs], dtype=object).astype(str)
+        if gs else np.zeros(0, dtype="U1"),
+        "gestures/level": np.array([g.level for g in gs], dtype=np.float64),
+        "gestures/duration": np.array([g.duration for g in gs], dtype=np.float64),
+        "gestures/nominal_duration": hoap.nominal_duration,
+        "gestures/start": np.array([g.start for g in gs], dtype=np.int64),
+        "gestures/stop": np.array([g.stop for g in gs], dtype=np.int64),
+        "gestures/completed": np.array([g.completed for g in gs], dtype=bool),
+        "gestures/ok": hoap.ok,
+        "gestures/verdict": np.array(hoap.verdict, dtype=str) if gs else np.zeros(0, dtype="U1"),
+        "gestures/peak_torque": hoap.peak_torque, "gestures/rms_torque": hoap.rms_torque,
+        "gestures/torque_margin": hoap.torque_margin,
+        "hoap3/q": hoap.q, "hoap3/qd": hoap.qd, "hoap3/qdd": hoap.qdd, "hoap3/tau": hoap.tau,
+        "hoap3/joint_names": np.array(hoap.joint_names, dtype=str),
+        "xinren/servos": xin.servos.astype(np.float32), "xinren/targets": xin.targets,
+        "xinren/robot": xin.robot, "xinren/neutral68": xin.neutral68,
+    }
+    units = {"time": "s", "box": "px", "landmarks": "px", "raw_level": "level 1..5",
+             "smoothed_level": "level 1..5", "schedule/clock": "s", "gestures/duration": "s",
+             "gestures/nominal_duration": "s", "gestures/peak_torque": "N m",
+             "gestures/rms_torque": "N m", "gestures/torque_margin": "N m", "hoap3/q": "rad",
+             "hoap3/qd": "rad/s", "hoap3/qdd": "rad/s^2", "hoap3/tau": "N m",
+             "xinren/servos": "servo command 0..255", "xinren/targets": "px",
+             "xinren/robot": "px", "xinren/neutral68": "px"}
+    attrs = {"feature_names": list(per.feature_names),
+             "n_gestures": len(gs), "xinren_neutral_frames": xin.neutral_frames,
+             **{f"xinren_{k}": v for k, v in xin.metrics.items()}}
+    return arrays, units, attrs
+
+
+def frame_columns(per: Perception, smoothed: np.ndarray, sched: ReactionSchedule,
+                  hoap: HoapPlan, xin: XinrenPlan) -> dict[str, np.ndarray]:
+    """Columns of ``frames.csv``: one row per frame, spreadsheet-friendly (angles in degrees)."""
+    kinds = np.array([""] + [g.kind for g in sched.gestures], dtype=object)
+    cols: dict[str, np.ndarray] = {
+        "frame": np.arange(per.n_frames), "time_s": per.time, "face_found": per.face_found,
+        "detected": per.detected, "box_x": per.box[:, 0], "box_y": per.box[:, 1],
+        "box_w": per.box[:, 2], "box_h": per.box[:, 3], "fit_residual": per.residual,
+        "raw_level": per.raw_level.astype(np.float64),
+        "smoothed_level": np.asarray(smoothed, np.float64),
+        "gesture": sched.gesture, "gesture_kind": kinds[sched.gesture + 1],
+        "gesture_clock_s": sched.clock, "hold": sched.hold,
+    }
+    for j, name in enumerate(hoap.joint_names):
+        cols[f"{name}_deg"] = np.degrees(hoap.q[:, j])
+    for j, name in enumerate(hoap.joint_names):
+        cols[f"{name}_tau_Nm"] = hoap.tau[:, j]
+    for k in range(xin.servos.shape[1]):
+        cols[f"servo{k + 1}"] = xin.servos[:, k]
+    return cols

@@ -1,0 +1,291 @@
+"""The react chain over numpy arrays: perception per frame, then the two robots' plans.
+
+Perception (:func:`perceive`): per frame, Haar detection of the largest face when there is no
+track or the track's fit quality drops (inside :class:`emoreact.pipeline.aam.AAMTracker`), the AAM
+fit in tracking mode, the geometric features of the fitted shape and the network's level. The
+features and the level of a frame depend on that frame's landmarks only, so they are computed for
+all frames in one vectorised call after the loop — the same numbers as frame by frame, cheaper.
+
+HOAP-3 (:func:`plan_hoap3`): every scheduled gesture is the library's trajectory for exactly the
+smoothed level at its start (rebuilt from the stored via points and re-verified by RNEA, retimed
+if the library was built with retiming), sampled at the video's frames on the gesture clock; the
+robot rests at the library's rest posture between gestures and holds still (q̇ = q̈ = 0) on
+frames without a face. Torques are RNEA of the per-frame (q, q̇, q̈).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from ..errors import NoFaceError
+from ._frames import Frame
+from ._schedule import ReactionSchedule
+
+__all__ = ["Perception", "perceive", "HoapPlan", "plan_hoap3", "gesture_law", "landmark_boxes"]
+
+
+@dataclass
+class Perception:
+    """Per-frame perception results (n = frames decoded).
+
+    Attributes
+    ----------
+    time : ndarray, shape (n,)
+        s.
+    landmarks : ndarray, shape (n, 68, 2) float32
+        Tracked landmarks, px; NaN where no face.
+    box : ndarray, shape (n, 4) float32
+        Bounding box x, y, w, h of the landmarks, px; NaN where no face.
+    residual : ndarray, shape (n,) float32
+        AAM texture residual of the fit (fit quality: 0 perfect, ~1 noise); NaN where no fit.
+    converged : ndarray, shape (n,) bool
+        Residual under the model's quality threshold.
+    face_found : ndarray, shape (n,) bool
+        A face was fitted with residual <= ``lost_residual``.
+    detected : ndarray, shape (n,) bool
+        The Haar detector ran on this frame (track start or re-detection).
+    iterations : ndarray, shape (n,) int32
+    features : ndarray, shape (n, F) float32
+        NaN rows where no face.
+    feature_names : list of str
+    raw_level : ndarray, shape (n,) float32
+        The network's level, 1..5; NaN where no face.
+    seconds : float
+        Wall time of the loop (decoding, detection, fitting) plus features and network.
+    """
+
+    time: np.ndarray
+    landmarks: np.ndarray
+    box: np.ndarray
+    residual: np.ndarray
+    converged: np.ndarray
+    face_found: np.ndarray
+    detected: np.ndarray
+    iterations: np.ndarray
+    features: np.ndarray
+    feature_names: list[str]
+    raw_level: np.ndarray
+    seconds: float
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.time.shape[0])
+
+
+def landmark_boxes(landmarks: np.ndarray) -> np.ndarray:
+    """Bounding boxes ``(n, 4)`` x, y, w, h of landmarks ``(n, P, 2)``; NaN rows stay NaN."""
+    lm = np.asarray(landmarks, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        lo = lm.min(axis=1)
+        hi = lm.max(axis=1)
+    return np.concatenate([lo, hi - lo], axis=1).astype(np.float32)
+
+
+def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: float,
+             features_fn: Callable, on_frame: Callable[[int], None] | None = None
+             ) -> Perception:
+    """Read the face and its emotion level in every frame.
+
+    Parameters
+    ----------
+    frames : iterable of Frame
+        E.g. :func:`iter_frames`.
+    tracker : AAMTracker
+        ``update(gray) -> FitResult | None``, ``reset()``, ``detections`` (count).
+    emotion_model : EmotionModel
+        ``predict(features, feature_names) -> (n,)`` levels.
+    lost_residual : float
+        A fit whose residual exceeds this is "no face" (the track is dropped and the next frame
+        re-detects).
+    features_fn : callable
+        ``shape_features(landmarks (n, 68, 2)) -> (features (n, F), names)``.
+    on_frame : callable, optional
+        Called with the frame index after each frame (progress).
+
+    Returns
+    -------
+    Perception
+
+    Raises
+    ------
+    NoFaceError
+        No face in any frame.
+    """
+    times, lms, res, conv, found, det, iters = [], [], [], [], [], [], []
+    t0 = time.perf_counter()
+    n_points = None
+    for fr in frames:
+        gray = cv2.cvtColor(fr.image, cv2.COLOR_BGR2GRAY)
+        before = tracker.detections
+        fit = tracker.update(gray)
+        det.append(tracker.detections != before)
+        times.append(fr.time)
+        ok = fit is not None and np.isfinite(fit.residual) and fit.residual <= lost_residual
+        if fit is not None:
+            n_points = fit.landmarks.shape[0]
+            res.append(float(fit.residual))
+            conv.append(bool(fit.converged))
+            iters.append(int(fit.iterations))
+        else:
+            res.append(np.nan)
+            conv.append(False)
+            iters.append(0)
+        if ok:
+            lms.append(np.asarray(fit.landmarks, dtype=np.float32))
+        else:
+            lms.append(None)
+            tracker.reset()  # a lost or drifted track: start over from the detector
+        found.append(ok)
+        if on_frame is not None:
+            on_frame(fr.index)
+    n = len(times)
+    if n == 0:
+        raise NoFaceError("the video has no decodable frames")
+    found_a = np.asarray(found, dtype=bool)
+    if not found_a.any():
+        raise NoFaceError(f"no face found in any of the {n} frames")
+    P = n_points or 68
+    landmarks = np.full((n, P, 2), np.nan, dtype=np.float32)
+    for i, lm in enumerate(lms):
+        if lm is not None:
+            landmarks[i] = lm
+    feats, names = features_fn(landmarks)
+    feats = np.asarray(feats, dtype=np.float32)
+    level = np.full(n, np.nan, dtype=np.float32)
+    level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names)),
+                                dtype=np.float32)
+    seconds = time.perf_counter() - t0
+    return Perception(time=np.asarray(times, dtype=np.float64), landmarks=landmarks,
+                      box=landmark_boxes(landmarks), residual=np.asarray(res, dtype=np.float32),
+                      converged=np.asarray(conv, dtype=bool), face_found=found_a,
+                      detected=np.asarray(det, dtype=bool),
+                      iterations=np.asarray(iters, dtype=np.int32), features=feats,
+                      feature_names=list(names), raw_level=level, seconds=seconds)
+
+
+# ------------------------------------------------------------------------------------- HOAP-3
+
+
+@dataclass
+class HoapPlan:
+    """The HOAP-3 joint plan per frame and the verification of every gesture.
+
+    Attributes
+    ----------
+    joint_names : list of str (nv,)
+    q, qd, qdd : ndarray, shape (n_frames, nv)
+        rad, rad/s, rad/s² at each video frame.
+    tau : ndarray, shape (n_frames, nv)
+        RNEA torques, N m.
+    ok : ndarray, shape (G,) bool
+        Each gesture's verdict (all limits kept at the library's sample rate).
+    verdict : list of str (G,)
+        ``"ok"`` or the first violation.
+    peak_torque, rms_torque : ndarray, shape (G, nv)
+        N m, of each verified gesture trajectory.
+    torque_margin : ndarray, shape (G, nv)
+        Peak-torque margin (limit − peak), N m.
+    nominal_duration : ndarray, shape (G,)
+        The level law's duration; the gesture's own differs where it was retimed.
+    """
+
+    joint_names: list[str]
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    ok: np.ndarray
+    verdict: list[str]
+    peak_torque: np.ndarray
+    rms_torque: np.ndarray
+    torque_margin: np.ndarray
+    nominal_duration: np.ndarray
+    trajectories: list = field(default_factory=list)
+
+
+def gesture_law(library, robot) -> tuple[Callable[[float], tuple[str | None, float]], dict]:
+    """The scheduler's law backed by the trajectory library.
+
+    Returns
+    -------
+    law : callable
+        ``level -> (kind, duration)``: :func:`emoreact.pipeline.hoap3.gesture_for_level` with the
+        library's stored ``[trajectory]`` config; the duration is the verified trajectory's own
+        (longer than the law's where the library retimes a gesture that breaks a limit).
+    cache : dict
+        ``level -> Trajectory`` of every gesture decided, for :func:`plan_hoap3`.
+    """
+    from ..hoap3 import gesture_for_level
+
+    cache: dict[float, object] = {}
+
+    def law(level: float):
+        kind, _ = gesture_for_level(level, library.cfg)
+        if kind is None:
+            return None, 0.0
+        if level not in cache:
+            cache[level] = library.at_level(level, model=robot)
+        return kind, float(cache[level].duration)
+
+    return law, cache
+
+
+def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(x, xp, fp[:, j]) for j in range(fp.shape[1])], axis=1)
+
+
+def plan_hoap3(schedule: ReactionSchedule, cache: dict, library, robot) -> HoapPlan:
+    """Per-frame joint plan and torques of the scheduled gestures.
+
+    Parameters
+    ----------
+    schedule : ReactionSchedule
+    cache : dict
+        ``level -> Trajectory`` from :func:`gesture_law` (verified, with ``report``).
+    library : TrajectoryLibrary
+    robot : pinocchio.Model
+
+    Returns
+    -------
+    HoapPlan
+    """
+    from ..hoap3 import inverse_dynamics, rest_posture
+
+    n, nv = schedule.n_frames, robot.nv
+    rest = rest_posture(robot, library.cfg)
+    q = np.repeat(rest[None], n, axis=0)
+    qd = np.zeros((n, nv))
+    qdd = np.zeros((n, nv))
+    G = len(schedule.gestures)
+    ok = np.ones(G, dtype=bool)
+    verdict: list[str] = []
+    peak = np.zeros((G, nv))
+    rms = np.zeros((G, nv))
+    margin = np.zeros((G, nv))
+    nominal = np.zeros(G)
+    trajs = []
+    for gi, g in enumerate(schedule.gestures):
+        tr = cache[g.level]
+        trajs.append(tr)
+        rep = tr.report
+        ok[gi] = bool(rep.ok)
+        verdict.append(rep.worst)
+        peak[gi], rms[gi] = rep.peak_torque, rep.rms_torque
+        margin[gi] = rep.margins["torque_peak"]
+        nominal[gi] = float(tr.nominal_duration or tr.duration)
+        frames = np.flatnonzero(schedule.gesture == gi)
+        clock = np.clip(schedule.clock[frames], 0.0, tr.duration)
+        q[frames] = _interp_rows(clock, tr.t, tr.q)
+        moving = ~schedule.hold[frames]  # a held pose does not move
+        qd[frames[moving]] = _interp_rows(clock[moving], tr.t, tr.qd)
+        qdd[frames[moving]] = _interp_rows(clock[moving], tr.t, tr.qdd)
+    # the robot holds its last pose on no-face frames also between gestures: q already rests there
+    tau = inverse_dynamics(robot, q, qd, qdd)
+    return HoapPlan(joint_names=list(library.joint_names), q=q, qd=qd, qdd=qdd, tau=tau, ok=ok,
+                    verdict=verdict, peak_torque=peak, rms_torque=rms, torque_margin=margin,
+                    nominal_duration=nominal, trajectories=trajs)
