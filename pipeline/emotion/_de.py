@@ -52,7 +52,8 @@ class DESettings:
         Stop after this many generations without a better validation error (0: never).
     loss : {"l1", "l2"}
     time_budget : float
-        Stop after this many seconds (0: no limit) — for equal-wall-clock comparisons.
+        Stop after this many seconds (0: no limit) — for equal-wall-clock comparisons. With a
+        budget the number of generations, hence the result, depends on the machine's speed.
     """
 
     population: int = 50

@@ -41,7 +41,7 @@ LEVEL_MIN, LEVEL_MAX = 1.0, 5.0
 
 #: ``tanh``, ``sigmoid`` and ``threshold``: the seed (§3 D) notes that DE permits a "linear
 #: threshold" activation, which backpropagation cannot use. We read it as Mitchell's linear
-#: threshold unit (the CMU code the seed ported): output +1 where the weighted sum is > 0, else -1.
+#: threshold unit (the CMU code the seed ported): output +1 where the weighted sum is >= +0, else -1.
 ACTIVATIONS = ("tanh", "sigmoid", "threshold")
 DIFFERENTIABLE = ("tanh", "sigmoid")
 LOSSES = ("l1", "l2")
@@ -128,9 +128,9 @@ def _act(name: str, a: np.ndarray) -> np.ndarray:
         a += 1.0
         a *= 0.5
         return a
-    # threshold: +1 / -1 (Mitchell's linear threshold unit)
-    np.copyto(a, np.where(a > 0, 1.0, -1.0).astype(a.dtype, copy=False))
-    return a
+    # threshold: +1 / -1 by the sign of the weighted sum (Mitchell's linear threshold unit); one
+    # in-place pass. An exact +0 counts as positive (a measure-zero event for real weights).
+    return np.copysign(np.ones((), dtype=a.dtype), a, out=a)
 
 
 def _act_grad_from_output(name: str, out: np.ndarray) -> np.ndarray:
