@@ -24,6 +24,7 @@ test: install
 # The whole system on the embedded synthetic data; stages skip work whose inputs are unchanged.
 reproduce: install
 	$(BIN)/emoreact --out $(OUT) prepare
+	$(BIN)/emoreact --out $(OUT) prepare video $(OUT)/synthetic_video.mp4
 	$(BIN)/emoreact --out $(OUT) fit-aam
 	$(BIN)/emoreact --out $(OUT) train
 	$(BIN)/emoreact --out $(OUT) train --method backprop

@@ -77,7 +77,7 @@ def sample_scene(rng: np.random.Generator, cfg: dict, size: tuple[int, int],
     base = float(cfg["iod_fraction"]) * min(h, w) if iod is None else iod
     sj, tj = float(cfg["scale_jitter"]), float(cfg["shift_jitter"])
     centre = np.array([w / 2, h / 2 + 0.03 * h]) + rng.uniform(-tj, tj, 2) * min(h, w)
-    light = np.array([rng.uniform(-0.7, 0.7), rng.uniform(-0.6, 0.4), 1.0])
+    light = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.7, 0.1), 1.0])  # mostly from above
     return Scene(pose=pose, centre=centre, iod=base * rng.uniform(1 - sj, 1 + sj),
                  light=light / np.linalg.norm(light),
                  light_strength=rng.uniform(0.0, float(cfg["light_strength_max"])),

@@ -36,7 +36,7 @@ _MODE_SCALE = np.array([0.15, 0.8, 0.4, 0.85, 1.2, 0.75, 1.15, 0.6, 0.9, 0.9, 0.
 
 # skin tones (BGR) from light to dark; an identity interpolates between neighbours
 _SKIN = np.array([[196, 212, 240], [160, 185, 225], [130, 160, 205], [95, 125, 175],
-                  [70, 95, 140], [50, 68, 100]], dtype=float)
+                  [75, 100, 145], [60, 80, 118]], dtype=float)
 _HAIR = np.array([[25, 25, 30], [30, 45, 70], [45, 75, 115], [80, 130, 175], [150, 150, 155],
                   [20, 30, 45]], dtype=float)
 TEETH = (205, 210, 210)  # BGR
@@ -139,7 +139,7 @@ def make_identity(seed: int, model: ShapeModel | None = None, glasses_fraction: 
     skin = _pick(_SKIN, rng.uniform()) * rng.uniform(0.95, 1.05, 3)
     hair = _pick(_HAIR, rng.uniform()) * rng.uniform(0.9, 1.1, 3)
     lip_tint = np.array([0.78, 0.74, 0.92]) * rng.uniform(0.85, 1.0)
-    brow = np.minimum(hair, 0.55 * skin) * rng.uniform(0.8, 1.0)
+    brow = np.minimum(hair, 0.5 * skin) * rng.uniform(0.75, 1.0)
     return Identity(
         seed=int(seed), b=b, neutral=neutral,
         skin=np.clip(skin, 0, 255), lip=np.clip(skin * lip_tint, 0, 255), hair=hair, brow=brow,
@@ -196,7 +196,7 @@ def _pts(p: np.ndarray) -> np.ndarray:
 
 
 def _col(c: np.ndarray) -> tuple[float, float, float]:
-    return tuple(float(v) for v in np.clip(c, 0, 255))
+    return tuple(min(255.0, max(0.0, float(v))) for v in c)
 
 
 def _fill(img: np.ndarray, poly: np.ndarray, colour) -> None:
@@ -251,10 +251,12 @@ def draw_background(h: int, w: int, rng: np.random.Generator, clutter: int = 8,
     return cv2.GaussianBlur(img, (0, 0), 1.5)
 
 
-def _gauss(xs: np.ndarray, ys: np.ndarray, c: np.ndarray, sx: float, sy: float) -> np.ndarray:
-    gx = np.exp(-0.5 * ((xs - c[0]) / sx) ** 2)
-    gy = np.exp(-0.5 * ((ys - c[1]) / sy) ** 2)
-    return np.outer(gy, gx)
+def _gauss(xs: np.ndarray, ys: np.ndarray, c: np.ndarray, sx: float, sy: float,
+           amp: float = 1.0) -> np.ndarray:
+    """A separable 2-D Gaussian bump of height ``amp`` on the grid ``ys x xs`` (float32)."""
+    gx = np.exp(np.float32(-0.5 / sx ** 2) * (xs - np.float32(c[0])) ** 2)
+    gy = np.exp(np.float32(-0.5 / sy ** 2) * (ys - np.float32(c[1])) ** 2) * np.float32(amp)
+    return gy[:, None] * gx[None, :]
 
 
 def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[int, int],
@@ -290,8 +292,13 @@ def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[in
     model = model or load_shape_model()
     h, w = size
     depth = model.depth
-    lm = project(shape, depth, scene)
-    aux = {k: project(v, None, scene) for k, v in _aux_points(shape, ident).items()}
+    parts = _aux_points(shape, ident)
+    pts = project(np.concatenate([np.column_stack([shape, depth])] + list(parts.values())), None,
+                  scene)
+    lm = pts[:68]
+    aux, k = {}, 68
+    for name, v in parts.items():
+        aux[name], k = pts[k:k + len(v)], k + len(v)
     img = background.copy()
     skin, iod = ident.skin, scene.iod
 
@@ -337,11 +344,14 @@ def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[in
             cv2.circle(layer, (int(cc[0] * _ONE), int(cc[1] * _ONE)), int(0.45 * r * _ONE),
                        (15, 15, 15), -1, _AA, _SHIFT)
         _composite(img, poly, draw_eye)
+        # lash line: a crescent on the upper lid that tapers to nothing at the corners, so the
+        # eye still ends exactly at its corner points
         upper = poly[[0, 1, 2, 3]]
-        lower = poly[[3, 4, 5, 0]]
-        cv2.polylines(img, [_pts(upper)], False, (20, 20, 25), max(1, int(round(iod / 20))), _AA,
-                      _SHIFT)
-        cv2.polylines(img, [_pts(lower)], False, _col(skin * 0.55), 1, _AA, _SHIFT)
+        d = upper[3] - upper[0]
+        nrm = np.array([d[1], -d[0]]) / (np.hypot(*d) + 1e-9)  # perpendicular, pointing up
+        lash = upper[[2, 1]] + nrm * (0.09 * iod)
+        _fill(img, np.concatenate([upper, lash]), (20, 20, 25))
+        cv2.polylines(img, [_pts(poly[[3, 4, 5, 0]])], False, _col(skin * 0.55), 1, _AA, _SHIFT)
 
     # brows: a tapered band centred on the brow points
     for idx in (np.arange(17, 22), np.arange(22, 27)):
@@ -383,20 +393,18 @@ def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[in
     if ident.glasses or scene.sunglasses:
         _glasses(img, lm, scene, ident, dark=scene.sunglasses)
 
-    if clean:
-        out = img
-    else:
-        out = _shade(img, lm, aux, scene, ident, shape, h, w)
-        if scene.blur > 0.05:
-            out = cv2.GaussianBlur(out, (0, 0), scene.blur)
     if not color:
-        out = cv2.cvtColor(out if out.dtype == np.uint8 else np.clip(out, 0, 255).astype(np.float32),
-                           cv2.COLOR_BGR2GRAY)
-    if not clean and scene.noise > 0:
-        noise = rng.standard_normal(out.shape, dtype=np.float32) * np.float32(scene.noise)
-        out = out.astype(np.float32) + noise
-    out = np.clip(out, 0, 255)
-    return (out + 0.5).astype(np.uint8) if out.dtype != np.uint8 else out, lm.astype(np.float32)
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)  # shading is per pixel, so grey first is exact
+    if clean:
+        return img, lm.astype(np.float32)
+    out = _shade(img, lm, aux, scene)
+    if scene.blur > 0.05:
+        out = cv2.GaussianBlur(out, (0, 0), scene.blur)
+    if scene.noise > 0:
+        out += rng.standard_normal(out.shape, dtype=np.float32) * np.float32(scene.noise)
+    np.clip(out, 0, 255, out=out)
+    out += 0.5
+    return out.astype(np.uint8), lm.astype(np.float32)
 
 
 def _glasses(img, lm, scene, ident, dark):
@@ -420,34 +428,45 @@ def _glasses(img, lm, scene, ident, dark):
         cv2.line(img, tuple(_pts(q0).ravel()), tuple(_pts(edge).ravel()), frame, thick, _AA, _SHIFT)
 
 
-def _shade(img, lm, aux, scene, ident, shape, h, w):
-    """Lighting and the soft appearance cues (sockets, cheeks, nose bridge) as one multiplier."""
+def _shade(img, lm, aux, scene):
+    """Lighting and the soft appearance cues (sockets, cheeks, nose bridge) as one multiplier,
+    computed on the face's bounding box only. Returns the lit image as float32."""
     iod = scene.iod
-    xs = np.arange(w, dtype=np.float32)
-    ys = np.arange(h, dtype=np.float32)
-    mask = np.zeros((h, w), np.uint8)
-    _fill(mask, np.concatenate([lm[0:17], aux["arc"][1:-1]]), 255)
-    a = mask.astype(np.float32) * (1.0 / 255.0)
-    # head as an ellipsoid lit by a directional light (Lambert), centred between brows and chin
+    h, w = img.shape[:2]
+    out = img.astype(np.float32)
+    out *= np.float32(scene.ambient)
+    poly = np.concatenate([lm[0:17], aux["arc"][1:-1]])
+    x0, y0 = np.maximum(np.floor(poly.min(axis=0)).astype(int) - 1, 0)
+    x1, y1 = np.minimum(np.ceil(poly.max(axis=0)).astype(int) + 2, [w, h])
+    if x1 <= x0 or y1 <= y0:
+        return out
+    off = np.array([x0, y0], dtype=float)
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    _fill(mask, poly - off, 255)
+    xs = np.arange(x0, x1, dtype=np.float32)
+    ys = np.arange(y0, y1, dtype=np.float32)
+    # head as an ellipsoid lit by a directional light, centred between brows and chin
     centre = 0.5 * (lm[27] + lm[8])
     rx = 0.5 * (lm[16, 0] - lm[0, 0]) * 1.05
     ry = 0.65 * (lm[8, 1] - aux["arc"][6, 1])
-    u = ((xs - centre[0]) / rx)[None, :]
-    v = ((ys - centre[1]) / ry)[:, None]
+    u = ((xs - np.float32(centre[0])) * np.float32(1.0 / rx))[None, :]
+    v = ((ys - np.float32(centre[1])) * np.float32(1.0 / ry))[:, None]
     nz = np.sqrt(np.clip(1.0 - u * u - v * v, 0.05, 1.0))
-    L = scene.light
-    lam = np.clip(L[0] * u + L[1] * v + L[2] * nz, 0.0, 1.0)
-    face = (1.0 - scene.light_strength) + scene.light_strength * lam * 1.25
-    # soft cues: sockets and the under-brow dark, cheeks and nose bridge lit
-    er, el = lm[EYE_R].mean(axis=0), lm[EYE_L].mean(axis=0)
-    for e in (er, el):
-        face -= 0.28 * _gauss(xs, ys, e + np.array([0, -0.04 * iod]), 0.24 * iod, 0.15 * iod)
-    lift = np.array([0, -0.15 * iod])
+    L = scene.light.astype(np.float32)
+    # wrapped Lambert (n.L + 0.5) / 1.5: a soft terminator, as skin scatters light under its surface
+    lam = np.clip((L[0] * u + L[1] * v + L[2] * nz + 0.5) * np.float32(1 / 1.5), 0.0, 1.0)
+    k = np.float32(scene.light_strength)
+    face = (1.0 - k) + (k * 1.2) * lam
+    # soft cues: sockets and the under-brow dark, cheeks and nose bridge lit, shadow under the nose
+    for e in (lm[EYE_R].mean(axis=0), lm[EYE_L].mean(axis=0)):
+        face -= _gauss(xs, ys, e + np.array([0, -0.05 * iod]), 0.25 * iod, 0.16 * iod, 0.36)
     for c in (0.5 * (lm[3] + lm[31]), 0.5 * (lm[13] + lm[35])):
-        face += 0.12 * _gauss(xs, ys, c + lift * 0.3, 0.22 * iod, 0.2 * iod)
-    face += 0.10 * _gauss(xs, ys, 0.5 * (lm[27] + lm[30]), 0.07 * iod, 0.3 * iod)
-    face -= 0.10 * _gauss(xs, ys, 0.5 * (lm[33] + lm[51]), 0.2 * iod, 0.05 * iod)
-    face -= 0.08 * _gauss(xs, ys, lm[8] + np.array([0, 0.25 * iod]), 0.5 * iod, 0.12 * iod)
-    shade = scene.ambient * (1.0 + a * (face - 1.0))
-    out = img.astype(np.float32) * shade[..., None].astype(np.float32)
-    return np.clip(out, 0, 255).astype(np.uint8)
+        face += _gauss(xs, ys, c + np.array([0, -0.045 * iod]), 0.22 * iod, 0.2 * iod, 0.15)
+    face += _gauss(xs, ys, 0.5 * (lm[27] + lm[30]), 0.07 * iod, 0.3 * iod, 0.10)
+    face -= _gauss(xs, ys, 0.5 * (lm[33] + lm[51]), 0.2 * iod, 0.05 * iod, 0.10)
+    face -= 1.0
+    face *= mask.astype(np.float32) * np.float32(1.0 / 255.0)
+    face += 1.0
+    roi = out[y0:y1, x0:x1]
+    roi *= face if roi.ndim == 2 else face[..., None]
+    return out

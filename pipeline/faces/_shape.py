@@ -180,7 +180,17 @@ class ShapeModel:
         return int(self.modes.shape[0])
 
     def shape(self, b: np.ndarray) -> np.ndarray:
-        """``mean + sum_i b_i * mode_i`` for coefficients ``b`` of shape (k,) -> (68, 2)."""
+        """The point distribution model of seed 000, Equ. 1: ``x = x_mean + P_s b_s``.
+
+        Parameters
+        ----------
+        b : ndarray, shape (k,)
+            Shape parameters ``b_s`` (IOD units; ``k <= n_modes``).
+
+        Returns
+        -------
+        ndarray, shape (68, 2)
+        """
         b = np.asarray(b, dtype=float)
         return self.mean + np.tensordot(b, self.modes[: b.shape[-1]], axes=(-1, 0))
 

@@ -1,0 +1,99 @@
+"""Synthetic-face rendering speed (one core) and Haar detectability; prints JSON.
+
+Peer: matplotlib's Agg rasteriser drawing the same faces' landmark polygons (face outline, eyes,
+brows, nose, lips — flat fills, no shading, blur or noise) at the same size, in the same run. The
+ratio is emoreact faces/s over matplotlib faces/s.
+
+    .venv/bin/python bench/bench_faces.py [--n 600] [--size 128]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from emoreact.pipeline.faces import render_dataset  # noqa: E402
+
+
+def _matplotlib_faces(landmarks: np.ndarray, size: int) -> float:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.patches import Polygon
+
+    fig = Figure(figsize=(1, 1), dpi=size)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    t0 = time.perf_counter()
+    for lm in landmarks:
+        ax.clear()
+        ax.set_xlim(0, size)
+        ax.set_ylim(size, 0)
+        ax.axis("off")
+        ax.add_patch(Polygon(lm[0:17], closed=True, fc="0.8", ec="none"))
+        for idx, colour in ((slice(36, 42), "1.0"), (slice(42, 48), "1.0"),
+                            (slice(48, 60), "0.5"), (slice(60, 68), "0.1")):
+            ax.add_patch(Polygon(lm[idx], closed=True, fc=colour, ec="0.1", lw=0.5))
+        for idx in (slice(17, 22), slice(22, 27), slice(27, 31), slice(31, 36)):
+            ax.plot(lm[idx, 0], lm[idx, 1], color="0.2", lw=1.5)
+        canvas.draw()
+        np.asarray(canvas.buffer_rgba())[..., 0].copy()
+    return len(landmarks) / (time.perf_counter() - t0)
+
+
+def _haar_rate(images: np.ndarray, boxes: np.ndarray) -> tuple[float, float]:
+    casc = cv2.CascadeClassifier(cv2.data.haarcascades + "haarcascade_frontalface_default.xml")
+    hits = 0
+    t0 = time.perf_counter()
+    for img, (bx, by, bw, bh) in zip(images, boxes):
+        found = casc.detectMultiScale(img, scaleFactor=1.1, minNeighbors=3, minSize=(24, 24))
+        cx, cy = bx + bw / 2, by + bh / 2
+        hits += any(x <= cx <= x + w and y <= cy <= y + h and 0.6 <= w / bw <= 2.2
+                    for x, y, w, h in found)
+    return hits / len(images), (time.perf_counter() - t0) / len(images) * 1e3
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=600, help="faces timed")
+    ap.add_argument("--size", type=int, default=128)
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    per = 30
+    cfg = {"subjects": max(1, args.n // per), "images_per_subject": per, "image_size": args.size}
+    render_dataset({**cfg, "subjects": 1}, np.random.default_rng(99))  # warm-up (imports, caches)
+    t0 = time.perf_counter()
+    ds = render_dataset(cfg, np.random.default_rng(0))
+    ours = ds.n / (time.perf_counter() - t0)
+    peer = _matplotlib_faces(ds.landmarks[:200], args.size)
+    default = render_dataset({"subjects": 40, "images_per_subject": 30, "image_size": args.size},
+                             np.random.default_rng([0, 1]))
+    test = default.indices("test")
+    rate, ms = _haar_rate(default.images[test], default.box[test])
+    all_rate, _ = _haar_rate(default.images, default.box)
+    print(json.dumps({
+        "bench": "faces",
+        "image_size": args.size,
+        "faces_timed": int(ds.n),
+        "emoreact_faces_per_s": round(ours, 1),
+        "matplotlib_polygons_faces_per_s": round(peer, 1),
+        "ratio_vs_matplotlib": round(ours / peer, 2),
+        "haar_test_faces": int(len(test)),
+        "haar_detection_rate_test": round(rate, 4),
+        "haar_detection_rate_all": round(all_rate, 4),
+        "haar_ms_per_face": round(ms, 2),
+    }, indent=1))
+
+
+if __name__ == "__main__":
+    main()
