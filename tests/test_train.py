@@ -326,3 +326,17 @@ def test_cli_sweeps_write_tables_and_skip_when_current(tmp_path):
     assert "In backprop's time" in md and "At default settings" in md
     r = _run(["--out", str(tmp_path), "train", "--full", "--seeds", "3"])
     assert r.exit_code != 0 and "--sweep" in r.output
+
+
+def test_hybrid_continues_from_the_de_winner():
+    sp = _splits()
+    cfg = _fast_cfg()
+    de = train_emotion(sp, settings_from_config(cfg, "de"), np.random.default_rng(3))
+    hy = train_emotion(sp, settings_from_config(cfg, "hybrid"), np.random.default_rng(3))
+    n_de = int((hy.curve["phase"] == 0).sum())
+    np.testing.assert_array_equal(hy.curve["train"][:n_de], de.curve["train"])
+    std = (sp.X["train"] - de.x_mean) / de.x_std
+    start, _ = loss_and_grad(de.arch, de.weights.astype(np.float64), std, sp.y["train"],
+                             settings_from_config(cfg).bp.loss)
+    assert hy.curve["train"][n_de] == pytest.approx(start, rel=1e-5)
+    assert hy.metrics["val"]["mae"] <= de.metrics["val"]["mae"] + 1e-9  # best-val kept
