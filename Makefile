@@ -23,6 +23,7 @@ test: install
 
 # The whole system on the embedded synthetic data; stages skip work whose inputs are unchanged.
 reproduce: install
+	mkdir -p $(OUT)/reproduce && touch $(OUT)/reproduce/.started
 	$(BIN)/emoreact --out $(OUT) prepare
 	$(BIN)/emoreact --out $(OUT) prepare video $(OUT)/synthetic_video.mp4
 	$(BIN)/emoreact --out $(OUT) fit-aam
@@ -39,7 +40,7 @@ reproduce: install
 	$(BIN)/emoreact --out $(OUT) trajectory export --level 5.0 --format ros
 	$(BIN)/emoreact --out $(OUT) trajectory export --level 1.0 --format csv
 	# [react]
-	# [report]
+	$(BIN)/emoreact --out $(OUT) report --started-file $(OUT)/reproduce/.started
 
 bench: install
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

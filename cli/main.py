@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "xinren": ("xinren:xinren", "XIN-REN face robot: collect, fit-fk, imitate."),
     "trajectory": ("trajectory:trajectory", "HOAP-3 gesture trajectories verified by inverse dynamics."),
     "react": ("react:react", "React to a video: read the face's emotion and plan both robots."),
+    "report": ("report:report", "Write <out>/reproduce/REPORT.md from the run's artefacts."),
 }
 
 

@@ -1,0 +1,317 @@
+"""The report of a whole run: ``<out>/reproduce/REPORT.md`` from the artefacts under ``<out>``.
+
+Each section reads one stage's artefacts (never re-running anything) and sets our numbers beside
+the seeds' where the seeds publish them; a stage that has not run gets one line saying which
+command makes it. Tables the stages already wrote as Markdown (the train sweeps, the XIN-REN
+tables) are included as they are, so the report and the stage never disagree.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .artefacts import read_artefact, read_header
+from .dataset import EXPRESSIONS, SPLITS
+from .errors import ArtefactError
+
+__all__ = ["build_report", "SECTIONS"]
+
+
+def _rel(path: Path, start: Path) -> str:
+    return os.path.relpath(path, start).replace(os.sep, "/")
+
+
+def _figures(out: Path, here: Path, names: list[str]) -> str:
+    found = [out / n for n in names if (out / n).is_file()]
+    return "\n".join(f"![{p.stem}]({_rel(p, here)})" for p in found)
+
+
+def _include_md(folder: Path, here: Path, order: list[str] | None = None) -> str:
+    """Markdown tables a stage wrote, in ``order`` first, then the rest by name; heading levels
+    are pushed down so they sit under this report's section, figure links made relative."""
+    if not folder.is_dir():
+        return ""
+    files = sorted(folder.glob("*.md"))
+    if order:
+        rank = {n: i for i, n in enumerate(order)}
+        files.sort(key=lambda p: (rank.get(p.stem, len(rank)), p.name))
+    parts = []
+    for md in files:
+        text = md.read_text(encoding="utf-8").strip()
+        lines = []
+        for line in text.splitlines():
+            if line.startswith("#"):
+                line = "### " + line.lstrip("#").strip()
+            lines.append(_relink(line, folder, here))
+        parts.append("\n".join(lines))
+    pngs = sorted(folder.glob("*.png"))
+    if pngs:
+        parts.append("\n".join(f"![{p.stem}]({_rel(p, here)})" for p in pngs))
+    return "\n\n".join(parts)
+
+
+def _relink(line: str, folder: Path, here: Path) -> str:
+    # Markdown image/link targets written relative to the stage's folder → relative to the report
+    import re
+
+    def fix(m: "re.Match[str]") -> str:
+        target = m.group(2)
+        if "://" in target or target.startswith("/") or target.startswith("#"):
+            return m.group(0)
+        return f"{m.group(1)}({_rel(folder / target, here)})"
+
+    return re.sub(r"(!?\[[^\]]*\])\(([^)]+)\)", fix, line)
+
+
+def _missing(what: str, command: str) -> str:
+    return f"_Not run: `{what}` is missing — `{command}` makes it._\n"
+
+
+# ------------------------------------------------------------------------------------ sections
+
+
+def _section_data(out: Path, here: Path) -> str:
+    path = out / "dataset.h5"
+    if not path.is_file():
+        return _missing("dataset.h5", "emoreact prepare")
+    art = read_artefact(path, "emoreact.dataset", names=["split", "subject", "label", "level",
+                                                           "glasses"])
+    a = art.attrs
+    split, subject, label = art["split"], art["subject"], art["label"]
+    rows = ["| split | images | subjects |", "|---|---|---|"]
+    for code, name in enumerate(SPLITS):
+        m = split == code
+        rows.append(f"| {name} | {int(m.sum())} | {len(np.unique(subject[m]))} |")
+    counts = np.bincount(label[label >= 0], minlength=len(EXPRESSIONS))
+    classes = ", ".join(f"{EXPRESSIONS[i]} {c}" for i, c in enumerate(counts) if c)
+    lv = art["level"][np.isfinite(art["level"])]
+    text = [f"`dataset.h5`: {a.get('n_images')} faces, {a.get('image_width')}×"
+            f"{a.get('image_height')} {'colour' if a.get('color') else 'grey'}, source "
+            f"{a.get('source')}, markup {a.get('markup')}. Classes: {classes}. "
+            + (f"Levels {lv.min():.2f}–{lv.max():.2f}." if lv.size else ""),
+            "", "\n".join(rows), ""]
+    text.append(_figures(out, here, ["dataset_contact_sheet.png"]))
+    return "\n".join(text)
+
+
+def _section_aam(out: Path, here: Path) -> str:
+    path = out / "features.h5"
+    if not path.is_file():
+        return _missing("features.h5", "emoreact fit-aam")
+    art = read_artefact(path, "emoreact.features",
+                        names=[n for n in ("split", "detected", "converged", "time_ms", "nme",
+                                           "iterations") if n in _names(path)])
+    split, det, conv = art["split"], art["detected"], art["converged"]
+    test = split == SPLITS.index("test")
+    lines = [f"Haar detection: {det[test].mean() * 100:.1f} % of test faces "
+             f"({det.mean() * 100:.1f} % of all {len(det)}); converged fits: "
+             f"{conv[test].mean() * 100:.1f} % of test faces."]
+    if "time_ms" in art:
+        t = art["time_ms"][det]
+        lines.append(f"Fit time: median {np.median(t):.2f} ms/face, mean {t.mean():.2f} ms "
+                     "(one core, this run; `bench/bench_aam.py` compares with menpofit and dlib).")
+    if "nme" in art:
+        nme = art["nme"][test & det]
+        nme = nme[np.isfinite(nme)]
+        if nme.size:
+            lines.append(f"Accuracy against the exact synthetic landmarks (test subjects, Haar "
+                         f"init): NME mean {nme.mean():.4f}, median {np.median(nme):.4f}; "
+                         f"{(nme < 0.08).mean() * 100:.1f} % below 0.08 (goal ≥ 95 %).")
+    plan = art.attrs.get("plan")
+    if plan:
+        lines.append("Fitting plan chosen by measurement: " +
+                     ", ".join(f"{p.get('algorithm')}×{p.get('iterations')}" for p in plan) + ".")
+    lines.append("")
+    lines.append(_figures(out, here, ["aam_model.png", "aam_fits.png"]))
+    return "\n".join(lines)
+
+
+def _names(path: Path) -> set[str]:
+    from .artefacts import open_artefact
+
+    with open_artefact(path, None, None) as r:
+        return set(r.names())
+
+
+_SEED_TABLE_NOTE = ("Seed 000 reports Table 1 (backprop) 55–68 % and Table 2 (neural evolution) "
+                    "70–77 % \"success\" on the CMU faces (32×30 px, 20 people).")
+
+
+def _section_train(out: Path, here: Path) -> str:
+    models = [(m, out / f) for m, f in (("de", "model.h5"), ("backprop", "model_backprop.h5"),
+                                         ("hybrid", "model_hybrid.h5"))]
+    rows = ["| method | architecture | held-out MAE | success % | 3-class % | train s |",
+            "|---|---|---|---|---|---|"]
+    any_model = False
+    for method, path in models:
+        if not path.is_file():
+            continue
+        any_model = True
+        art = read_artefact(path, "emoreact.model", names=[])
+        m = art.attrs.get("metrics") or {}
+        test = m.get("test", {}) if isinstance(m, dict) else {}
+        arch = art.attrs.get("architecture") or {}
+        info = m.get("info", {}) if isinstance(m, dict) else {}
+        hidden = "-".join(str(h) for h in arch.get("hidden", []))
+        rows.append(f"| {method} | {arch.get('n_inputs', '?')}-{hidden}-1 "
+                    f"{arch.get('activation', '')} | {_fmt(test.get('mae'))} | "
+                    f"{_fmt(test.get('success'), 1)} | {_fmt(test.get('accuracy3'), 1)} | "
+                    f"{_fmt(info.get('train_seconds'), 1)} |")
+    text = []
+    text.append("\n".join(rows) if any_model else _missing("model.h5", "emoreact train"))
+    text.append("")
+    text.append(_SEED_TABLE_NOTE)
+    sweeps = _include_md(out / "train_sweep", here, ["table1", "table2", "compare"])
+    text.append(sweeps or _missing("train_sweep/", "emoreact train --sweep table1|table2"))
+    return "\n".join(text)
+
+
+def _fmt(value, digits: int = 3) -> str:
+    if value is None:
+        return "–"
+    try:
+        return f"{float(value):.{digits}f}"
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def _section_xinren(out: Path, here: Path) -> str:
+    folders = [p for p in (out / "xinren", out / "xinren_tables", out / "xinren_fk",
+                           out / "xinren_imitation") if p.is_dir()]
+    parts = [_include_md(p, here, ["table2", "table3", "table4", "fig5", "table5", "g_sweep"])
+             for p in folders]
+    parts = [p for p in parts if p]
+    if not parts:
+        return _missing("xinren tables", "emoreact xinren collect && emoreact xinren fit-fk && "
+                                         "emoreact xinren imitate")
+    return "\n\n".join(parts)
+
+
+def _section_trajectory(out: Path, here: Path) -> str:
+    path = out / "trajectories.h5"
+    if not path.is_file():
+        return _missing("trajectories.h5", "emoreact trajectory build")
+    art = read_artefact(path, "emoreact.trajectories",
+                        names=["levels", "kind", "duration", "nominal_duration", "retimed", "ok",
+                               "joint_names", "peak_torque", "margins/torque_peak",
+                               "margins/torque_rms", "margins/velocity", "margins/position",
+                               "limits/torque_peak"])
+    levels, kind = art["levels"], art["kind"]
+    names = list(art["joint_names"])
+    rows = ["| level | gesture | duration s | verdict | tightest peak-torque margin (joint, share "
+            "of its rating) | RMS-torque margin, least | velocity margin rad/s | "
+            "position margin ° |",
+            "|---|---|---|---|---|---|---|---|"]
+    for i, lv in enumerate(levels):
+        if not np.isclose((lv * 2) % 1, 0) and i not in (0, len(levels) - 1):
+            continue  # every 0.5 level keeps the table readable; the artefact has them all
+        mp = art["margins/torque_peak"][i]
+        share = mp / art["limits/torque_peak"]
+        j = int(np.argmin(share))
+        dur = f"{art['duration'][i]:.2f}"
+        if art["retimed"][i]:
+            dur += f" (retimed from {art['nominal_duration'][i]:.2f})"
+        rows.append(f"| {lv:.1f} | {kind[i]} | {dur} | {'ok' if art['ok'][i] else 'FAIL'} | "
+                    f"{mp[j]:.3f} N·m ({names[j]}, {share[j] * 100:.0f} %) | "
+                    f"{art['margins/torque_rms'][i].min():.3f} N·m | "
+                    f"{art['margins/velocity'][i].min():.2f} | "
+                    f"{np.degrees(art['margins/position'][i].min()):.1f} |")
+    n_ok = int(art["ok"].sum())
+    head = (f"{n_ok} of {len(levels)} level trajectories pass every joint-range, velocity and "
+            "RNEA torque check. Seed 000's law: sad 8 s at level 1 → 4 s at level 3, happy 8 s at "
+            "level 3 → 4 s at level 5; `rest` inside the neutral band.")
+    figs = _figures(out, here, [f"plots/trajectory_{n}.png" for n in
+                                ("left_arm", "right_arm", "torques_left", "torques_exaggerated",
+                                 "stick", "demo_happy", "demo_sad")])
+    return "\n".join([head, "", "\n".join(rows), "", figs])
+
+
+def _section_react(out: Path, here: Path) -> str:
+    root = out / "react"
+    runs = sorted(p for p in root.glob("*/reaction.h5")) if root.is_dir() else []
+    if not runs:
+        return _missing("react/<video>/reaction.h5", "emoreact react VIDEO")
+    parts = []
+    for path in runs:
+        head = read_header(path, "emoreact.reaction", None)
+        a = head["attrs"]
+        summary = a.get("summary") if isinstance(a.get("summary"), dict) else {}
+        items = {k: v for k, v in {**a, **summary}.items()
+                 if isinstance(v, (int, float, str)) and len(str(v)) < 80}
+        stats = ", ".join(f"{k} {_fmt(v) if isinstance(v, float) else v}"
+                          for k, v in sorted(items.items()))
+        parts.append(f"**{path.parent.name}** — {stats}\n\n"
+                     + _figures(path.parent, here, ["level.png"]))
+    return "\n\n".join(parts)
+
+
+def _section_bench(out: Path, here: Path) -> str:
+    folder = out / "bench"
+    files = sorted(folder.glob("*.json")) if folder.is_dir() else []
+    if not files:
+        return ("_No benchmark results under `outputs/bench/`: `make bench` runs the bench/ "
+                "scripts (emoreact against menpofit, dlib, scipy and Pinocchio's "
+                "rneaInParallel) and stores their JSON there._\n")
+    parts = []
+    for f in files:
+        try:
+            data = json.loads(f.read_text(encoding="utf-8"))
+        except json.JSONDecodeError:
+            continue
+        parts.append(f"**{f.stem}**\n\n```json\n{json.dumps(data, indent=1)[:4000]}\n```")
+    return "\n\n".join(parts)
+
+
+SECTIONS: list[tuple[str, Callable[[Path, Path], str]]] = [
+    ("Faces (`emoreact prepare`)", _section_data),
+    ("Active Appearance Model (`emoreact fit-aam`, seed 000 §2)", _section_aam),
+    ("Emotion level: DE vs backprop (`emoreact train`, seed 000 Tables 1–2)", _section_train),
+    ("XIN-REN face robot (`emoreact xinren`, seed 001 Tables II–V)", _section_xinren),
+    ("HOAP-3 reactions and torque margins (`emoreact trajectory`, seed 000 §4)",
+     _section_trajectory),
+    ("End to end (`emoreact react`)", _section_react),
+    ("Speed and accuracy benchmarks (`make bench`)", _section_bench),
+]
+
+
+def build_report(out: str | os.PathLike, report_dir: str | os.PathLike | None = None,
+                 started: float | None = None) -> str:
+    """The Markdown text of the report for the run under ``out``.
+
+    Parameters
+    ----------
+    out : path-like
+        The run's output folder.
+    report_dir : path-like, optional
+        Where REPORT.md will live (figure links are made relative to it); default
+        ``<out>/reproduce``.
+    started : float, optional
+        POSIX time the run started, for the wall time line.
+    """
+    out = Path(out)
+    here = Path(report_dir) if report_dir else out / "reproduce"
+    from . import __version__
+
+    now = _dt.datetime.now(_dt.timezone.utc)
+    lines = ["# emoreact — reproduction report", "",
+             f"emoreact {__version__}, made {now.isoformat(timespec='seconds')} on "
+             f"{platform.machine()} with {os.cpu_count()} cores (Python "
+             f"{platform.python_version()})."]
+    if started is not None:
+        lines.append(f"Wall time of the run: {(now.timestamp() - started) / 60:.1f} min.")
+    lines.append("")
+    for title, fn in SECTIONS:
+        lines += [f"## {title}", ""]
+        try:
+            lines.append(fn(out, here).rstrip())
+        except (ArtefactError, KeyError, ValueError, TypeError) as exc:
+            lines.append(f"_Could not read this stage's artefacts: {exc}_")
+        lines.append("")
+    return "\n".join(lines)
