@@ -42,8 +42,12 @@ reproduce: install
 	# [react]
 	$(BIN)/emoreact --out $(OUT) report --started-file $(OUT)/reproduce/.started
 
+# Speed/accuracy against the peers (menpofit, dlib, scipy, rneaInParallel); peers install into
+# bench/.peers/ on first use. Each script's JSON goes to $(OUT)/bench/, where the report finds it.
 bench: install
-	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	mkdir -p $(OUT)/bench
+	@for b in bench/bench_*.py; do n=$$(basename $$b .py); echo "== $$b -> $(OUT)/bench/$$n.json"; \
+	  $(BIN)/python $$b > $(OUT)/bench/$$n.json.partial && mv $(OUT)/bench/$$n.json.partial $(OUT)/bench/$$n.json || exit 1; done
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache
