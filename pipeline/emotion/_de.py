@@ -47,7 +47,8 @@ class DESettings:
         Half-width of the uniform initial range per layer (first hidden layer first; the last
         value repeats for deeper layers).
     bound : float
-        Weights are clipped to [-bound, bound] after mutation; 0 disables the box.
+        Mutants are clipped to [-bound, bound] (scipy instead re-samples an out-of-box component
+        uniformly; clipping keeps the step direction); 0 disables the box.
     patience : int
         Stop after this many generations without a better validation error (0: never).
     loss : {"l1", "l2"}
