@@ -2,7 +2,9 @@
 
 Peer: matplotlib's Agg rasteriser drawing the same faces' landmark polygons (face outline, eyes,
 brows, nose, lips — flat fills, no shading, blur or noise) at the same size, in the same run. The
-ratio is emoreact faces/s over matplotlib faces/s.
+ratio is emoreact faces/s over matplotlib faces/s, both per CPU second of this single-threaded
+process (``time.process_time``), so other jobs on a shared machine do not skew it; wall-clock rates
+are printed too.
 
     .venv/bin/python bench/bench_faces.py [--n 600] [--size 128]
 """
@@ -72,10 +74,17 @@ def main() -> None:
     per = 30
     cfg = {"subjects": max(1, args.n // per), "images_per_subject": per, "image_size": args.size}
     render_dataset({**cfg, "subjects": 1}, np.random.default_rng(99))  # warm-up (imports, caches)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ds = render_dataset(cfg, np.random.default_rng(0))
     ours = ds.n / (time.perf_counter() - t0)
+    ours_cpu = ds.n / (time.process_time() - c0)
+    c0 = time.process_time()
     peer = _matplotlib_faces(ds.landmarks[:200], args.size)
+    peer_cpu = 200 / (time.process_time() - c0)
+    c0 = time.process_time()
+    col = render_dataset({**cfg, "subjects": max(1, cfg["subjects"] // 3), "color": True},
+                         np.random.default_rng(0))
+    col_cpu = col.n / (time.process_time() - c0)
     default = render_dataset({"subjects": 40, "images_per_subject": 30, "image_size": args.size},
                              np.random.default_rng([0, 1]))
     test = default.indices("test")
@@ -85,9 +94,13 @@ def main() -> None:
         "bench": "faces",
         "image_size": args.size,
         "faces_timed": int(ds.n),
-        "emoreact_faces_per_s": round(ours, 1),
-        "matplotlib_polygons_faces_per_s": round(peer, 1),
-        "ratio_vs_matplotlib": round(ours / peer, 2),
+        "emoreact_faces_per_s_wall": round(ours, 1),
+        "emoreact_faces_per_cpu_s": round(ours_cpu, 1),
+        "emoreact_colour_faces_per_cpu_s": round(col_cpu, 1),
+        "matplotlib_polygons_faces_per_s_wall": round(peer, 1),
+        "matplotlib_polygons_faces_per_cpu_s": round(peer_cpu, 1),
+        "ratio_vs_matplotlib_cpu": round(ours_cpu / peer_cpu, 2),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "haar_test_faces": int(len(test)),
         "haar_detection_rate_test": round(rate, 4),
         "haar_detection_rate_all": round(all_rate, 4),

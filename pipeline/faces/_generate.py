@@ -73,7 +73,8 @@ def sample_scene(rng: np.random.Generator, cfg: dict, size: tuple[int, int],
     """Random per-image conditions (pose, placement, light, blur, noise, sunglasses)."""
     h, w = size
     m, sd = float(cfg["max_pose_deg"]), float(cfg["pose_sd_deg"])
-    pose = np.clip(rng.normal(0.0, sd, 3), -m, m)
+    # in-plane roll a little narrower than yaw/pitch: people hold their heads upright
+    pose = np.clip(rng.normal(0.0, 1.0, 3) * np.array([sd, sd, 0.75 * sd]), -m, m)
     base = float(cfg["iod_fraction"]) * min(h, w) if iod is None else iod
     sj, tj = float(cfg["scale_jitter"]), float(cfg["shift_jitter"])
     centre = np.array([w / 2, h / 2 + 0.03 * h]) + rng.uniform(-tj, tj, 2) * min(h, w)

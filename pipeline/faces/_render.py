@@ -138,6 +138,12 @@ def make_identity(seed: int, model: ShapeModel | None = None, glasses_fraction: 
                             nose_scale=rng.uniform(0.88, 1.12), mouth_scale=rng.uniform(0.9, 1.1))
     skin = _pick(_SKIN, rng.uniform()) * rng.uniform(0.95, 1.05, 3)
     hair = _pick(_HAIR, rng.uniform()) * rng.uniform(0.9, 1.1, 3)
+    lum = np.array([0.114, 0.587, 0.299])  # BGR luminance weights
+    if abs(hair @ lum - skin @ lum) < 0.3 * (skin @ lum):
+        # hair as bright as the skin hides the head's outline in grey: darken it (or lighten it
+        # for the darkest skins) so the face stays a face to a grey-level detector
+        hair = hair * (0.6 * (skin @ lum) / max(hair @ lum, 1.0)) if skin @ lum > 90 else \
+            np.minimum(hair * 1.6, 255)
     lip_tint = np.array([0.78, 0.74, 0.92]) * rng.uniform(0.85, 1.0)
     brow = np.minimum(hair, 0.5 * skin) * rng.uniform(0.75, 1.0)
     return Identity(
@@ -330,11 +336,11 @@ def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[in
                           _col(skin * (1 - 0.3 * happy)), 1, _AA, _SHIFT)
 
     # eyes: whites clipped to the eyelid polygon, iris and pupil, lash line on the upper lid
-    sclera = np.clip(0.45 * skin + 0.55 * np.array([225, 230, 235]), 0, 255) * 0.9
+    sclera = np.clip(0.45 * skin + 0.55 * np.array([225, 230, 235]), 0, 255) * 0.8
     for idx in (EYE_R, EYE_L):
         poly = lm[idx]
         c = poly.mean(axis=0) + scene.gaze * iod
-        r = 0.1 * iod
+        r = 0.11 * iod
 
         def draw_eye(layer, off, c=c, r=r):
             layer[:] = np.asarray(_col(sclera), dtype=np.uint8)
