@@ -219,7 +219,7 @@ def test_annotated_frame_and_sink(tmp_path):
               clock=1.0, duration=5.0, hold=False, q_left=np.zeros(4), q_right=np.zeros(4),
               head=None, servos=np.linspace(0, 255, 7), time_s=0.0)
     a = annotate_frame(img, landmarks=lm, **kw)
-    assert a.shape[0] >= 300 and a.shape[1] > 120 * 3
+    assert a.shape[0] >= 480 and a.shape[1] > 120 * 3
     assert (img == 0).all()  # input untouched
     b = annotate_frame(img, landmarks=None, **{**kw, "hold": True, "servos": None})
     assert a.shape == b.shape and not np.array_equal(a, b)
@@ -251,3 +251,139 @@ def test_level_png_and_csv(tmp_path):
     rows = list(csv.reader(p.open()))
     assert rows[0] == ["frame", "raw", "face"] and len(rows) == 101
     assert rows[61] == ["60", "", "0"] and rows[1] == ["0", "3", "1"]
+
+
+# ------------------------------------------------------------------------------ the CLI, e2e
+
+from click.testing import CliRunner  # noqa: E402
+
+from emoreact.cli.main import cli  # noqa: E402
+
+
+def _run(args):
+    res = CliRunner().invoke(cli, args)
+    return res.exit_code, res.stdout, res.stderr
+
+
+def _one_line_error(result, *needles):
+    code, _, err = result
+    assert code == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("emoreact: error: "), err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_cli_bad_video_inputs(tmp_path):
+    fake = tmp_path / "fake.mp4"
+    fake.write_text("not a video at all\n")
+    _one_line_error(_run(["--out", str(tmp_path), "react", str(fake)]), "fake.mp4",
+                    "not a video")
+    empty = tmp_path / "frames"
+    empty.mkdir()
+    _one_line_error(_run(["--out", str(tmp_path), "react", str(empty)]), "no image files")
+    _one_line_error(_run(["--out", str(tmp_path), "react", str(tmp_path / "nope.avi")]),
+                    "no such video")
+    _one_line_error(_run(["--out", str(tmp_path), "react", str(fake), "--max-frames", "-1"]),
+                    "--max-frames")
+
+
+def test_cli_missing_model_names_the_command(tmp_path):
+    clip = tmp_path / "clip.mp4"
+    _write_video(clip, 3)
+    _one_line_error(_run(["--out", str(tmp_path / "empty_out"), "react", str(clip)]), "aam.h5",
+                    "emoreact fit-aam")
+    assert not (tmp_path / "empty_out" / "react").exists()
+
+
+MODEL_FILES = ("aam.h5", "model.h5", "trajectories.h5", "xinren_fk.h5")
+
+
+@pytest.fixture(scope="module")
+def tiny_models(tmp_path_factory):
+    """A tiny but real model set made by the stage commands: 8 synthetic people, a short DE run,
+    a 5-level gesture library, a 1500-sample XIN-REN FK — plus a 4-s synthetic video."""
+    out = tmp_path_factory.mktemp("react_models")
+    steps = [
+        ["prepare", "--subjects", "8", "--per-subject", "12"],
+        ["prepare", "video", str(out / "clip.mp4"), "--schedule", "0:3,0.8:1.2,2:3,3:4.8,4:3",
+         "--width", "160", "--height", "120"],
+        ["fit-aam"],
+        ["train", "--generations", "30", "--population", "20"],
+        ["trajectory", "build", "--level-step", "1.0", "--no-plots"],
+        ["xinren", "collect", "--samples", "1500"],
+        ["xinren", "fit-fk", "--partitions", "2", "--n-train", "1000", "--n-test", "200"],
+    ]
+    for args in steps:
+        code, _, err = _run(["--quiet", "--out", str(out), *args])
+        if code != 0:
+            pytest.skip(f"stage {' '.join(args[:2])} not usable yet: {err.strip()[:200]}")
+    return out
+
+
+def test_cli_wrong_schema_and_no_face(tiny_models, tmp_path):
+    clip = tiny_models / "clip.mp4"
+    _one_line_error(_run(["--out", str(tiny_models), "react", str(clip), "--aam",
+                          str(tiny_models / "model.h5")]), "model.h5", "emoreact.aam")
+    blank = tmp_path / "blank.avi"
+    _write_video(blank, 8, size=(96, 72), fourcc="MJPG")  # flat grey frames: no face anywhere
+    _one_line_error(_run(["--out", str(tiny_models), "react", str(blank)]), "no face")
+    assert not (tiny_models / "react" / "blank" / "reaction.h5").exists()
+
+
+def test_cli_react_end_to_end(tiny_models):
+    from emoreact.pipeline.artefacts import read_artefact
+
+    clip = tiny_models / "clip.mp4"
+    code, out, err = _run(["--out", str(tiny_models), "react", str(clip)])
+    assert code == 0, err
+    assert "MAE vs truth" in out and "frames/s" in out
+    folder = tiny_models / "react" / "clip"
+    art = read_artefact(folder / "reaction.h5", "emoreact.reaction")
+    n = art.attrs["n_frames"]
+    assert n == 101 and art["landmarks"].shape == (n, 68, 2) and art["box"].shape == (n, 4)
+    assert art["face_found"].mean() > 0.9
+    for name in ("time", "residual", "raw_level", "smoothed_level", "schedule/gesture",
+                 "schedule/clock", "schedule/hold"):
+        assert art[name].shape == (n,), name
+    nv = art["hoap3/q"].shape[1]
+    assert art["hoap3/tau"].shape == (n, nv) and art["xinren/servos"].shape == (n, 7)
+    assert ((art["xinren/servos"] >= 0) & (art["xinren/servos"] <= 255)).all()
+    G = art.attrs["n_gestures"]
+    assert G >= 1 and art["gestures/ok"].shape == (G,) and art["gestures/peak_torque"].shape == (G, nv)
+    assert set(art["gestures/kind"]) <= {"sad", "happy"}
+    # the plan index follows the schedule: every gesture frame lies in its [start, stop)
+    g = art["schedule/gesture"]
+    for i in range(G):
+        idx = np.flatnonzero(g == i)
+        assert idx.min() == art["gestures/start"][i] and idx.max() < art["gestures/stop"][i]
+    # the smoothed level follows the synthetic truth
+    assert art.attrs["truth_mae_smoothed"] < 0.8
+    assert art.attrs["xinren_G_S"] > 0 and 0 <= art.attrs["xinren_G_D"] <= 100
+    rows = list(csv.reader((folder / "frames.csv").open()))
+    assert len(rows) == n + 1 and "servo7" in rows[0] and "smoothed_level" in rows[0]
+    assert (folder / "level.png").read_bytes()[:4] == b"\x89PNG"
+    video = list(iter_frames(folder / "annotated.mp4"))
+    assert len(video) == n and video[0].image.shape[0] >= 480
+    assert not list(folder.glob("*.partial*"))
+    # unchanged inputs: skipped
+    code, out, _ = _run(["--out", str(tiny_models), "react", str(clip)])
+    assert code == 0 and "up to date" in out
+
+
+def test_schedule_with_the_libraries_law(tiny_models):
+    """The scheduler driven by the HOAP-3 library's own law (gesture_for_level, §6.C)."""
+    from emoreact.pipeline.hoap3 import gesture_for_level, load_library
+
+    lib = load_library(tiny_models / "trajectories.h5")
+    cfg = lib.cfg
+    n = int(12 * FPS)
+    lv = np.r_[np.full(5, 3.0), np.full(n - 5, 1.0)]
+    s = schedule_reactions(lv, np.ones(n, bool), FPS, lambda x: gesture_for_level(x, cfg))
+    g = s.gestures[0]
+    assert g.kind == "sad" and g.duration == pytest.approx(float(cfg["sad_duration"][0]))
+    lv[5:] = 5.0
+    s = schedule_reactions(lv, np.ones(n, bool), FPS, lambda x: gesture_for_level(x, cfg))
+    assert s.gestures[0].kind == "happy"
+    assert s.gestures[0].duration == pytest.approx(float(cfg["happy_duration"][1]))

@@ -31,7 +31,7 @@ FOREARM = 0.171     # m, ARM_LINK3
 SHOULDER_Y = 0.111  # m, shoulder from the centre line
 SHOULDER_Z = 0.125  # m, shoulder above the waist-pitch axis
 PANEL_WIDTH = 260   # px, the side panel beside the video frame
-_MIN_HEIGHT = 300   # px, frames smaller than this are enlarged so the panel fits
+_MIN_HEIGHT = 480   # px, frames smaller than this are enlarged (integer factor) so the panel reads well
 
 _COLOURS = {"sad": (200, 120, 40), "happy": (40, 170, 240), None: (160, 160, 160)}
 
@@ -204,8 +204,8 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
 
     Returns
     -------
-    ndarray, shape (max(H', 300), W' + 260, 3), uint8
-        The frame (enlarged by an integer factor to at least 300 px high) and the panel.
+    ndarray, shape (k H, k W + 260, 3), uint8
+        The frame enlarged by the smallest integer k giving at least 480 px height, and the panel.
     """
     h, w = image.shape[:2]
     k = max(1, int(np.ceil(_MIN_HEIGHT / h)))

@@ -12,7 +12,8 @@ measured in the model's own warped frame, stays ordinary. So here:
   residual of the last ``window`` accepted fits)``;
 * every fit must be geometrically plausible: finite, its centroid inside the frame and within
   ``max_shift`` box widths of the track's last Haar box centre, and its size within
-  ``size_ratio`` of the size the box template gives for that box;
+  ``size_ratio`` of the size and of the height/width proportion the box template gives for
+  that box;
 * the detector also runs every ``redetect_every`` frames to re-anchor the track (a missed
   detection then keeps the tracked fit);
 * a fit failing the checks drops the track and the detector runs again on the same frame; if
@@ -49,7 +50,7 @@ class GuardedTracker(AAMTracker):
     ----------
     model : AAM
     cfg : dict
-        ``redetect_factor`` (1.5), ``window`` (50), ``size_ratio`` (1.25), ``max_shift`` (0.5:
+        ``redetect_factor`` (1.5), ``window`` (50), ``size_ratio`` (1.25), ``max_shift`` (0.3:
         the largest centroid offset from the last Haar box centre, in box widths), ``redetect_every``
         (25, 0 = never), ``lost_residual`` (0.9: a fit worse than this is never a face),
         ``crop`` (1.0: half-side of the fitting crop in units of the shape's size; 0 = whole
@@ -71,13 +72,14 @@ class GuardedTracker(AAMTracker):
         self.base_threshold = float(model.residual_threshold)
         self.factor = float(cfg.get("redetect_factor", 1.5))
         self.size_ratio = float(cfg.get("size_ratio", 1.25))
-        self.shift = float(cfg.get("max_shift", 0.5))
+        self.shift = float(cfg.get("max_shift", 0.3))
         self.every = int(cfg.get("redetect_every", 25) or 0)
         self.lost_residual = float(cfg.get("lost_residual", 0.9))
         self.crop = float(cfg.get("crop", 1.0))
         self._recent: deque[float] = deque(maxlen=int(cfg.get("window", 50)))
         self.box: np.ndarray | None = None
         self._box_diag = np.nan
+        self._aspect = np.nan
         self._since = 0
         self.rejected = 0
 
@@ -128,6 +130,11 @@ class GuardedTracker(AAMTracker):
             bc = self.box[:2] + self.box[2:] / 2
             if np.hypot(cx - bc[0], cy - bc[1]) > self.shift * self.box[2]:
                 return False
+            # a fit squashed or stretched against the template's proportions has failed
+            hw = np.ptp(lm, axis=0)
+            if not (1.0 / self.size_ratio <= (hw[1] / max(hw[0], 1e-6)) / self._aspect
+                    <= self.size_ratio):
+                return False
         return True
 
     def _detect(self, gray: np.ndarray):
@@ -138,6 +145,8 @@ class GuardedTracker(AAMTracker):
         self.box = boxes[0].astype(np.float64)  # largest face
         init = init_shape_from_box(self.model, self.box)
         self._box_diag = _diag(init)
+        hw = np.ptp(init, axis=0)
+        self._aspect = float(hw[1] / max(hw[0], 1e-6))
         self._since = 0
         return self._fit(gray, init)
 
