@@ -65,6 +65,38 @@ def _haar_rate(images: np.ndarray, boxes: np.ndarray) -> tuple[float, float]:
     return hits / len(images), (time.perf_counter() - t0) / len(images) * 1e3
 
 
+def _shape_comparison(gen: np.ndarray, folder: str) -> dict:
+    """Procrustes statistics of generator landmarks vs the real .pts faces (all, and the
+    near-frontal half whose yaw mode lies within the generator's +-2 sd)."""
+    from emoreact.pipeline.faces import shape_statistics
+    from emoreact.pipeline.faces._shape import align_to, build_shape_modes
+    from emoreact.pipeline.faces.build_modes import load_pts_folder
+
+    real, _ = load_pts_folder(folder)
+    r4 = lambda v: [round(float(x), 4) for x in v]  # noqa: E731
+    out = {}
+    ref = build_shape_modes(real, n_modes=8, mirror=False)
+    yaw_real = (align_to(real, ref["mean"]) - ref["mean"]).reshape(len(real), -1) @ \
+        ref["modes"][0].ravel()
+    yaw_gen = (align_to(gen.astype(float), ref["mean"]) - ref["mean"]).reshape(len(gen), -1) @ \
+        ref["modes"][0].ravel()
+    frontal = np.abs(yaw_real) < 2 * yaw_gen.std()
+    for name, subset in (("all_real", real), ("near_frontal_real", real[frontal])):
+        st = shape_statistics(gen, subset)
+        out[name] = {
+            "n_real": int(len(subset)),
+            "mean_shape_rms_distance_iod": round(st["mean_distance"], 4),
+            "mean_distance_by_group_iod": {k: round(v, 4) for k, v in
+                                           st["mean_distance_by_group"].items()},
+            "real_mode_variance_iod2": r4(st["reference_variance"]),
+            "generator_mode_variance_iod2": r4(st["variance"]),
+            "variance_ratio": r4(st["variance_ratio"]),
+            "total_variance_real_iod2": round(st["reference_total_variance"], 4),
+            "total_variance_generator_iod2": round(st["total_variance"], 4),
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=600, help="faces timed")
@@ -90,6 +122,8 @@ def main() -> None:
     test = default.indices("test")
     rate, ms = _haar_rate(default.images[test], default.box[test])
     all_rate, _ = _haar_rate(default.images, default.box)
+    real = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "faces", "images")
+    shapes = _shape_comparison(default.landmarks, real) if os.path.isdir(real) else "skipped"
     print(json.dumps({
         "bench": "faces",
         "image_size": args.size,
@@ -105,6 +139,7 @@ def main() -> None:
         "haar_detection_rate_test": round(rate, 4),
         "haar_detection_rate_all": round(all_rate, 4),
         "haar_ms_per_face": round(ms, 2),
+        "shape_statistics_vs_real": shapes,
     }, indent=1))
 
 
