@@ -185,7 +185,7 @@ def _fmt(value, digits: int = 3) -> str:
 def _section_xinren(out: Path, here: Path) -> str:
     folders = [p for p in (out / "xinren", out / "xinren_tables", out / "xinren_fk",
                            out / "xinren_imitation") if p.is_dir()]
-    parts = [_include_md(p, here, ["table2", "table3", "table4", "fig5", "table5", "g_sweep"])
+    parts = [_include_md(p, here, ["table2", "table3", "table4", "g_sweep", "table5", "ik_solvers"])
              for p in folders]
     parts = [p for p in parts if p]
     if not parts:
