@@ -85,6 +85,9 @@ def test_eye_corners_brows_jaw_and_nose_sit_on_the_stored_points(seed, pose):
         assert err < limit, i
     x, y = np.round(lm[33]).astype(int)  # nose base line
     assert img[y, x].astype(float).sum() < ident.skin.sum() - 30
+    for i in (28, 29):  # the lit nose ridge
+        x, y = np.round(lm[i]).astype(int)
+        assert img[y, x].astype(float).sum() > ident.skin.sum() + 15, i
     c = lm[:17].mean(axis=0)
     for i in range(4, 13):  # just inside the jaw line is skin, just outside is not
         u = (lm[i] - c) / np.linalg.norm(lm[i] - c)

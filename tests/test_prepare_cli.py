@@ -65,6 +65,24 @@ def test_prepare_source_pts_round_trips_synthetic_landmarks(tmp_path, synthetic_
     assert ds.n == 3 and ds.source == "pts" and ds.n_points == 68 and ds.images.shape[1:] == (96, 96)
 
 
+def test_prepare_source_cmu_and_a_wrong_size_pgm(tmp_path, synthetic_dataset):
+    folder = tmp_path / "cmu"
+    folder.mkdir()
+    for i, (user, expr) in enumerate([("an2i", "happy"), ("an2i", "sad"), ("bpm", "angry"),
+                                      ("bpm", "neutral")]):
+        img = cv2.resize(synthetic_dataset.images[i], (128, 120))
+        cv2.imwrite(str(folder / f"{user}_straight_{expr}_open.pgm"), img)
+    res = _run("--out", tmp_path / "o", "prepare", "--source", "cmu", folder)
+    assert res.exit_code == 0, res.output
+    ds = read_dataset(tmp_path / "o" / "dataset.h5")
+    assert ds.n == 4 and ds.source == "cmu" and not ds.has_landmarks.any()
+    assert (tmp_path / "o" / "dataset_contact_sheet.png").exists()
+    cv2.imwrite(str(folder / "bpm_left_sad_open.pgm"), np.zeros((60, 64), np.uint8))
+    res = _run("--out", tmp_path / "p", "prepare", "--source", "cmu", folder, "--cmu-scale", "1")
+    assert res.exit_code == 1 and "bpm_left_sad_open.pgm" in res.output
+    assert not (tmp_path / "p" / "dataset.h5").exists()
+
+
 def test_prepare_video_decodes_with_truth(tmp_path):
     out = tmp_path / "v.mp4"
     res = _run("--out", tmp_path, "prepare", "video", out, "--schedule", "0:3, 0.6:1, 1.2:5",

@@ -140,10 +140,9 @@ def make_identity(seed: int, model: ShapeModel | None = None, glasses_fraction: 
     hair = _pick(_HAIR, rng.uniform()) * rng.uniform(0.9, 1.1, 3)
     lum = np.array([0.114, 0.587, 0.299])  # BGR luminance weights
     if abs(hair @ lum - skin @ lum) < 0.3 * (skin @ lum):
-        # hair as bright as the skin hides the head's outline in grey: darken it (or lighten it
-        # for the darkest skins) so the face stays a face to a grey-level detector
-        hair = hair * (0.6 * (skin @ lum) / max(hair @ lum, 1.0)) if skin @ lum > 90 else \
-            np.minimum(hair * 1.6, 255)
+        # hair as bright as the skin hides the head's outline in grey: darken it so the face
+        # stays a face to a grey-level detector
+        hair = hair * (0.55 * (skin @ lum) / max(hair @ lum, 1.0))
     lip_tint = np.array([0.78, 0.74, 0.92]) * rng.uniform(0.85, 1.0)
     brow = np.minimum(hair, 0.5 * skin) * rng.uniform(0.75, 1.0)
     return Identity(
@@ -370,7 +369,13 @@ def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[in
         bot = p + 0.5 * t[:, None] * nrm
         _fill(img, np.concatenate([top, bot[::-1]]), _col(ident.brow))
 
-    # nose: base line through 31-35, nostrils above it
+    # nose: a lit ridge along the bridge 27-30 with a faint shadow beside it, base line through
+    # 31-35, nostrils above it
+    ridge = lm[27:31]
+    side = np.array([0.07 * iod, 0.0]) * (1.0 if scene.light[0] <= 0 else -1.0)
+    cv2.polylines(img, [_pts(ridge[1:] + side)], False, _col(skin * 0.86), 1, _AA, _SHIFT)
+    cv2.polylines(img, [_pts(ridge)], False, _col(skin * 1.12 + 8), max(1, int(round(iod / 18))),
+                  _AA, _SHIFT)
     cv2.polylines(img, [_pts(lm[31:36])], False, _col(skin * 0.6), 1, _AA, _SHIFT)
     for a, b in ((31, 32), (34, 35)):
         c = 0.5 * (lm[a] + lm[b]) - np.array([0, 0.03 * iod])
