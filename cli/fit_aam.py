@@ -31,7 +31,7 @@ OVERLAY_PNG = "aam_fits.png"
 FIT_KEYS = ("algorithm", "overlay_faces")
 
 
-def _plan_override(model, algorithm: str) -> list[dict] | None:
+def _plan_override(model, algorithm: str, cfg: dict) -> list[dict] | None:
     if algorithm in ("", "auto"):
         return None
     names = [a.strip() for a in algorithm.split(",")]
@@ -47,10 +47,9 @@ def _plan_override(model, algorithm: str) -> list[dict] | None:
         raise ConfigError(f"--algorithm: unknown {bad} (known: auto, {', '.join(ALGORITHMS)})")
     if any("sdm" in a for a in names) and "sdm_r" not in model.scales[-1].tables:
         raise ConfigError("--algorithm: this model has no regression cascade (sdm)")
-    iters = {"poic": BUILD_DEFAULTS["poic_iterations"], "aic": BUILD_DEFAULTS["aic_iterations"],
-             "sdm": BUILD_DEFAULTS["sdm_stages"], "sdm+poic": BUILD_DEFAULTS["poic_iterations"]}
-    by_alg = {p["algorithm"]: p["iterations"] for p in model.plan}
-    return [{"algorithm": a, "iterations": int(by_alg.get(a, iters[a]))} for a in names]
+    iters = {"poic": cfg["poic_iterations"], "aic": cfg["aic_iterations"],
+             "sdm": cfg["sdm_stages"], "sdm+poic": cfg["poic_iterations"]}
+    return [{"algorithm": a, "iterations": int(iters[a])} for a in names]
 
 
 @click.command("fit-aam")
@@ -97,7 +96,7 @@ def fit_aam_cmd(ctx: RunContext, data_path, model_path, features_path, algorithm
     if model.n_points != ds.n_points:
         raise InputError(f"{data}: {ds.n_points}-point landmarks, but {aam_path} has "
                          f"{model.n_points} points")
-    plan = _plan_override(model, str(cfg["algorithm"]))
+    plan = _plan_override(model, str(cfg["algorithm"]), cfg)
     fit_cfg = {"fit_aam": {**build_cfg, **{k: cfg[k] for k in FIT_KEYS}}}
     inputs = [data, aam_path]
     if not force and is_current(feats_out, FEATURES_SCHEMA, fit_cfg, inputs=inputs, seed=ctx.seed):

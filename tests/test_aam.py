@@ -132,13 +132,39 @@ def test_fit_recovers_truth_from_small_perturbation(split, model, algorithm):
     assert np.mean(after < before) >= 0.75
 
 
+def test_any_point_count_and_colour(split):
+    """A 48-point subset (XIN-REN) in colour builds and fits like the 68-point grey model."""
+    ds, tr, _, te = split
+    keep = np.setdiff1d(np.arange(17, 68), [27, 60, 64])
+    assert keep.size == 48
+    colour = np.stack([cv2.cvtColor(im, cv2.COLOR_GRAY2BGR) for im in ds.images[tr]])
+    cfg = {**SMALL, "candidates": ["sdm"], "colour": True}
+    m = aam.build_aam(colour, ds.landmarks[tr][:, keep], cfg, np.random.default_rng(2))
+    assert m.n_points == 48 and m.channels == 3
+    assert m.scales[-1].tex_mean.size == 3 * m.scales[-1].frame.n_pixels
+    rng = np.random.default_rng(3)
+    errs = []
+    for i in te[:6]:
+        truth = ds.landmarks[i][keep].astype(np.float64)
+        init = truth + rng.normal(0, 1.5, 2)
+        r = aam.fit_aam(m, cv2.cvtColor(ds.images[i], cv2.COLOR_GRAY2BGR), init)
+        errs.append((aam.nme(init, truth), aam.nme(r.landmarks, truth)))
+    errs = np.array(errs)
+    assert np.median(errs[:, 1]) < np.median(errs[:, 0]) and np.median(errs[:, 1]) < 0.03
+
+
 def test_residual_flags_failed_fits(split, model):
     ds, _, _, te = split
-    i = te[0]
-    truth = ds.landmarks[i].astype(np.float64)
-    good = aam.texture_residual(model, ds.images[i], truth)
-    bad = aam.texture_residual(model, ds.images[i], truth * 0.6 + 20)
-    assert good <= model.residual_threshold < bad
+    good, bad = [], []
+    for i in te[:10]:
+        truth = ds.landmarks[i].astype(np.float64)
+        c = truth.mean(0)
+        good.append(aam.texture_residual(model, ds.images[i], truth))
+        bad.append(aam.texture_residual(model, ds.images[i], (truth - c) * 0.7 + c + [8, -6]))
+    good, bad = np.array(good), np.array(bad)
+    assert np.mean(good <= model.residual_threshold) >= 0.7    # held-out faces at their truth pass
+    assert (bad > model.residual_threshold).all()               # a badly placed shape never does
+    assert (bad > good).all()
 
 
 def test_save_load_round_trip(tmp_path, split, model):
@@ -232,13 +258,15 @@ def test_cli_writes_features_and_reports_no_face(tmp_path, synthetic_dataset):
     write_dataset(other / "dataset.h5", ds.select(te), config={"prepare": {}}, seed=0)
     before = (out / "aam.h5").stat().st_mtime_ns
     res = runner.invoke(cli, ["--out", str(out), "fit-aam", "--model", str(out / "aam.h5"),
-                              "--data", str(other / "dataset.h5")])
+                              "--data", str(other / "dataset.h5"), "--algorithm", "sdm,poic"])
     assert res.exit_code == 0, res.output
-    assert read_artefact(other / "features.h5", "emoreact.features")["landmarks"].shape[0] == len(te)
+    g = read_artefact(other / "features.h5", "emoreact.features")
+    assert g["landmarks"].shape[0] == len(te)
+    assert [p["algorithm"] for p in g.attrs["plan"]] == ["sdm", "poic"]
     assert (out / "aam.h5").stat().st_mtime_ns == before
 
 
-def test_cli_one_line_errors(tmp_path):
+def test_cli_one_line_errors(tmp_path, synthetic_dataset_h5):
     runner = CliRunner()
     res = runner.invoke(cli, ["--out", str(tmp_path / "empty"), "fit-aam"])
     assert res.exit_code == 1
@@ -252,3 +280,7 @@ def test_cli_one_line_errors(tmp_path):
     assert res.exit_code == 1 and res.output.strip().count("\n") == 0
     res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam", "--scales", "1.0,0.5"])
     assert res.exit_code == 1 and res.output.strip().count("\n") == 0
+    res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam", "--model", str(bad),
+                              "--data", str(synthetic_dataset_h5)])
+    assert res.exit_code == 1 and res.output.strip().count("\n") == 0
+    assert "expected schema 'emoreact.aam'" in res.output

@@ -356,9 +356,10 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
             G = (phi.T @ phi).astype(np.float64)
             lam = ridge * float(np.mean(np.diag(G)[:-1]))
             G[np.arange(F), np.arange(F)] += lam
-            R = np.linalg.solve(G, (phi.T.astype(np.float64) @ tgt)).T      # (n_p, F+1)
+            # float32 products: the sample matrix is never copied to float64
+            R = np.linalg.solve(G, (phi.T @ tgt.astype(np.float32)).astype(np.float64)).T
             rs.append(R.astype(np.float32))
-            dp = phi.astype(np.float64) @ R.T
+            dp = (phi @ rs[-1].T).astype(np.float64)
             for j in range(face.size):
                 kx, ky, A, t = sims[j]
                 sl = _to_level(cur[j], kx, ky)
