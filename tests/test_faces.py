@@ -173,6 +173,8 @@ def test_other_expressions_and_per_subject_variation():
         expression_landmarks("bored", t, rng)
     with pytest.raises(ConfigError):
         level_landmarks(np.array([0.5]), rng)
+    with pytest.raises(ConfigError):
+        expression_landmarks("angry", np.array([np.nan]), rng)
     spans = [np.ptp(_geometry(level_landmarks(np.array([1.0, 5.0]), rng, subject_seed=s))
                     ["corner_up"]) for s in range(8)]
     assert max(spans) > 1.2 * min(spans)  # people differ in how strongly they show it
@@ -245,6 +247,9 @@ def test_video_decodes_and_truth_follows_schedule(tmp_path):
     np.testing.assert_allclose(truth["level"][[0, 5, 10]], [3, 1, 5], atol=1e-5)
     assert truth["landmarks"].shape == (11, 68, 2) and truth.attrs["fps"] == 10.0
     assert not list(tmp_path.glob("*partial*"))
+    again = render_video(tmp_path / "v2.mp4", cfg, np.random.default_rng(0),
+                         schedule="0:3, 0.5:1, 1.0:5")
+    np.testing.assert_array_equal(again["landmarks"], res["landmarks"])
     with pytest.raises(ConfigError):
         render_video(tmp_path / "w.mp4", cfg, np.random.default_rng(0), schedule="1:3, 2:9")
     assert not (tmp_path / "w.mp4").exists()

@@ -236,8 +236,11 @@ def expression_landmarks(expression: str, intensity: np.ndarray, rng: np.random.
     ndarray, shape (T, 68, 2), float32
         Pixels, x then y.
     """
+    t = np.atleast_1d(np.asarray(intensity, dtype=float))
+    if not np.isfinite(t).all() or t.min() < 0 or t.max() > 1:
+        raise ConfigError("expression intensities must be finite and within [0, 1]")
     ident = make_identity(subject_seed)
-    c = expression_controls(expression, np.atleast_1d(intensity), ident.expressiveness)
+    c = expression_controls(expression, t, ident.expressiveness)
     return _sequence(c, ident, rng, image_size, jitter, pose)
 
 
