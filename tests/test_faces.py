@@ -78,6 +78,14 @@ def test_eye_corners_brows_jaw_and_nose_sit_on_the_stored_points(seed, pose):
             dark = _not_skin(rows[:, xs], ident.skin, 40).any(axis=0)
             last = xs[np.flatnonzero(dark)[-1]]  # outermost eye pixel in scan direction
             assert abs(last - x) <= 1.0, (corner, last, x)
+    px = lambda p: img[int(round(p[1])), int(round(p[0]))].astype(float)  # noqa: E731
+    # (OpenCV's anti-aliased fill spreads an edge over about one pixel on either side)
+    for i in (40, 41, 46, 47):  # lower lids: eye just above, skin just below
+        assert np.abs(px(lm[i] + [0, 2.0]) - ident.skin).sum() < 10, i
+        assert np.abs(px(lm[i] - [0, 1.0]) - ident.skin).sum() > 25, i
+    for i in (37, 38, 43, 44):  # upper lids: dark lash line just above, eye just below
+        assert px(lm[i] - [0, 1.0]).sum() < ident.skin.sum() - 120, i
+        assert np.abs(px(lm[i] + [0, 1.0]) - ident.skin).sum() > 25, i
     for i in range(17, 27):  # brow points are brow-coloured (the tapered ends at least half)
         x, y = np.round(lm[i]).astype(int)
         err = np.abs(img[y, x].astype(float) - ident.brow).sum()

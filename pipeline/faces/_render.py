@@ -356,7 +356,8 @@ def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[in
         nrm = np.array([d[1], -d[0]]) / (np.hypot(*d) + 1e-9)  # perpendicular, pointing up
         lash = upper[[2, 1]] + nrm * (0.09 * iod)
         _fill(img, np.concatenate([upper, lash]), (20, 20, 25))
-        cv2.polylines(img, [_pts(poly[[3, 4, 5, 0]])], False, _col(skin * 0.55), 1, _AA, _SHIFT)
+        lower = poly[[3, 4, 5, 0]]
+        _fill(img, np.concatenate([lower, lower[[2, 1]] + nrm * (0.04 * iod)]), _col(skin * 0.55))
 
     # brows: a tapered band centred on the brow points
     for idx in (np.arange(17, 22), np.arange(22, 27)):
