@@ -52,6 +52,8 @@ def prepare(cctx: click.Context, source, subjects, images_per_subject, image_siz
         if int(cfg[key]) < 1:
             raise ConfigError(f"--{key.replace('_', '-')} must be at least 1, got {cfg[key]}")
     out = ctx.path(DATASET)
+    if source is not None and (subjects is not None or images_per_subject is not None):
+        ctx.warn("--subjects and --per-subject apply to synthetic faces only; ignored with --source")
     if source is None:
         _synthetic(ctx, cfg, out, force)
     else:
