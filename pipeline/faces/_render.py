@@ -375,7 +375,7 @@ def render_face(ident: Identity, shape: np.ndarray, scene: Scene, size: tuple[in
     ridge = lm[27:31]
     side = np.array([0.07 * iod, 0.0]) * (1.0 if scene.light[0] <= 0 else -1.0)
     cv2.polylines(img, [_pts(ridge[1:] + side)], False, _col(skin * 0.86), 1, _AA, _SHIFT)
-    cv2.polylines(img, [_pts(ridge)], False, _col(skin * 1.12 + 8), max(1, int(round(iod / 18))),
+    cv2.polylines(img, [_pts(ridge)], False, _col(skin * 1.07 + 5), max(1, int(round(iod / 18))),
                   _AA, _SHIFT)
     cv2.polylines(img, [_pts(lm[31:36])], False, _col(skin * 0.6), 1, _AA, _SHIFT)
     for a, b in ((31, 32), (34, 35)):
