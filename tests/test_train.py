@@ -323,7 +323,7 @@ def test_cli_sweeps_write_tables_and_skip_when_current(tmp_path):
     r = _run([*base, "--sweep", "compare"])
     assert r.exit_code == 0, r.output
     md = (sweep / "compare.md").read_text()
-    assert "In backprop's time" in md and "At default settings" in md
+    assert "In backprop's time" in md and "At default settings" in md and "standard errors" in md
     r = _run(["--out", str(tmp_path), "train", "--full", "--seeds", "3"])
     assert r.exit_code != 0 and "--sweep" in r.output
 

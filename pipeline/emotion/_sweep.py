@@ -313,10 +313,14 @@ def _compare_verdict(rows: list[dict]) -> list[str]:
     if len(d) >= 2:
         d = sorted(d, key=lambda r: r["mae_mean"])
         w, second = d[0], d[1]
-        out.append(f"At default settings {w['key'][0]} wins: MAE {w['mae_mean']:.3f} vs "
-                   f"{second['key'][0]} {second['mae_mean']:.3f} (Δ {second['mae_mean'] - w['mae_mean']:.3f}"
-                   f" levels), success {w['success_mean']:.1f} vs {second['success_mean']:.1f} %, "
-                   f"in {w['seconds_mean']:.2f} s vs {second['seconds_mean']:.2f} s per run.")
+        gap = second["mae_mean"] - w["mae_mean"]
+        se = float(np.hypot(w["mae_std"] / np.sqrt(max(w["n_seeds"], 1)),
+                            second["mae_std"] / np.sqrt(max(second["n_seeds"], 1))))
+        verdict = "within noise (< 2 standard errors)" if gap < 2 * se else "beyond 2 standard errors"
+        out.append(f"At default settings {w['key'][0]} has the lowest MAE: {w['mae_mean']:.3f} vs "
+                   f"{second['key'][0]} {second['mae_mean']:.3f} (Δ {gap:.3f} levels, {verdict}), "
+                   f"success {w['success_mean']:.1f} vs {second['success_mean']:.1f} %, in "
+                   f"{w['seconds_mean']:.2f} s vs {second['seconds_mean']:.2f} s per run.")
     de, bp = by.get(("de", "default")), by.get(("backprop", "default"))
     de_t, bp_t = by.get(("de", "bp-time")), by.get(("backprop", "de-time"))
     if de_t and bp:
