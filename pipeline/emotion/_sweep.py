@@ -281,8 +281,16 @@ def plot_convergence(cells: list[dict], results: list[dict], path: str | os.Path
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     k = 0
+    longest: dict[int, int] = {}
+    for cell in cells:
+        if cell["settings"].method == "de":
+            p = cell["settings"].de.population
+            longest[p] = max(longest.get(p, 0), cell["settings"].de.generations)
     for c, cell in enumerate(cells):
-        if cell["settings"].method != "de" or cell["settings"].de.generations < generations:
+        de = cell["settings"].de
+        # Same seeds, same start: a shorter run of a population is a prefix of its longest run.
+        if cell["settings"].method != "de" or de.generations < generations or \
+                de.generations < longest[de.population]:
             continue
         rs = [r for r in results if r["cell"] == c]
         tr = np.median(np.stack([r["curve_train"] for r in rs]), axis=0)
