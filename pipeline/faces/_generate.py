@@ -4,8 +4,9 @@ The mix (``[prepare]``): per subject, ``round(other_fraction * n)`` images show 
 other classes (angry, surprised, fearful, disgusted, cycled from a random start, intensity
 U(0.55, 1)), level NaN; the rest lie on the sad..happy continuum with levels stratified-uniform on
 [1, 5] (so every subject covers the whole range), labelled sad (< 2.5), neutral ([2.5, 3.5]) or
-happy (> 3.5). With the default 0.25 and 30 images: 22-23 continuum images and 7-8 others per
-subject, so roughly 26 % sad, 19 % neutral, 30 % happy and 6 % each other class overall.
+happy (> 3.5). With the default 0.25 and 30 images: 22 continuum images and 8 others per subject;
+the default 1200-face set has 27.7 % sad, 18.7 % neutral, 27.0 % happy and 6.7 % each of angry,
+disgusted, fearful and surprised.
 """
 
 from __future__ import annotations
