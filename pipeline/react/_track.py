@@ -10,8 +10,9 @@ measured in the model's own warped frame, stays ordinary. So here:
 
 * the re-detection threshold adapts to the track: ``max(model threshold, factor × median
   residual of the last ``window`` accepted fits)``;
-* every fit must be geometrically plausible: finite, its centroid inside the frame and within
-  ``max_shift`` box widths of the track's last Haar box centre, and its size within
+* every fit must be geometrically plausible: finite, its centroid inside the frame, within
+  ``max_shift`` box widths of where the box template puts the face in the track's last Haar box
+  and within ``max_jump`` of the previous frame's, and its size within
   ``size_ratio`` of the size and of the height/width proportion the box template gives for
   that box;
 * the detector also runs every ``redetect_every`` frames to re-anchor the track (a missed
@@ -35,7 +36,7 @@ from ..aam import AAMTracker, detect_faces, fit_aam, init_shape_from_box
 __all__ = ["GuardedTracker", "TRACK_KEYS"]
 
 #: ``[react]`` keys the tracker reads.
-TRACK_KEYS = ("redetect_factor", "window", "size_ratio", "max_shift", "redetect_every",
+TRACK_KEYS = ("redetect_factor", "window", "size_ratio", "max_shift", "max_jump", "redetect_every",
               "lost_residual", "crop")
 
 
@@ -50,8 +51,10 @@ class GuardedTracker(AAMTracker):
     ----------
     model : AAM
     cfg : dict
-        ``redetect_factor`` (1.5), ``window`` (50), ``size_ratio`` (1.25), ``max_shift`` (0.3:
-        the largest centroid offset from the last Haar box centre, in box widths), ``redetect_every``
+        ``redetect_factor`` (1.5), ``window`` (50), ``size_ratio`` (1.25), ``max_shift`` (0.15:
+        the largest centroid offset from where the box template puts the face in the last Haar
+        box, in box widths), ``max_jump`` (0.1: the largest centroid move between two frames,
+        in box widths), ``redetect_every``
         (25, 0 = never), ``lost_residual`` (0.9: a fit worse than this is never a face),
         ``crop`` (1.0: half-side of the fitting crop in units of the shape's size; 0 = whole
         frame).
@@ -72,14 +75,14 @@ class GuardedTracker(AAMTracker):
         self.base_threshold = float(model.residual_threshold)
         self.factor = float(cfg.get("redetect_factor", 1.5))
         self.size_ratio = float(cfg.get("size_ratio", 1.25))
-        self.shift = float(cfg.get("max_shift", 0.3))
+        self.shift = float(cfg.get("max_shift", 0.15))
+        self.jump = float(cfg.get("max_jump", 0.1))
         self.every = int(cfg.get("redetect_every", 25) or 0)
         self.lost_residual = float(cfg.get("lost_residual", 0.9))
         self.crop = float(cfg.get("crop", 1.0))
         self._recent: deque[float] = deque(maxlen=int(cfg.get("window", 50)))
         self.box: np.ndarray | None = None
-        self._box_diag = np.nan
-        self._aspect = np.nan
+        self._anchor_now: dict | None = None
         self._since = 0
         self.rejected = 0
 
@@ -87,6 +90,7 @@ class GuardedTracker(AAMTracker):
     def reset(self) -> None:
         super().reset()
         self.box = None
+        self._anchor_now = None
         self._recent.clear()
         self._since = 0
 
@@ -111,7 +115,15 @@ class GuardedTracker(AAMTracker):
         res = fit_aam(self.model, gray[y0:y1, x0:x1], init - off)
         return replace(res, landmarks=(res.landmarks + off).astype(np.float32))
 
-    def _plausible(self, res, shape: tuple[int, int]) -> bool:
+    def _anchor(self, box: np.ndarray) -> dict:
+        """What a fit in this Haar box should look like: the box template's size, centre and
+        height/width proportion."""
+        init = init_shape_from_box(self.model, box)
+        hw = np.ptp(init, axis=0)
+        return {"box": np.asarray(box, np.float64), "init": init, "diag": _diag(init),
+                "centre": init.mean(axis=0), "aspect": float(hw[1] / max(hw[0], 1e-6))}
+
+    def _plausible(self, res, shape: tuple[int, int], anchor: dict | None, prev=None) -> bool:
         if res is None:
             return False
         lm = res.landmarks
@@ -122,58 +134,92 @@ class GuardedTracker(AAMTracker):
         cx, cy = lm.mean(axis=0)
         if not (0 <= cx < shape[1] and 0 <= cy < shape[0]):
             return False
-        if np.isfinite(self._box_diag):
-            r = _diag(lm) / self._box_diag
-            if not (1.0 / self.size_ratio <= r <= self.size_ratio):
-                return False
-            # the face may move between re-anchorings, but not by more than half its box
-            bc = self.box[:2] + self.box[2:] / 2
-            if np.hypot(cx - bc[0], cy - bc[1]) > self.shift * self.box[2]:
-                return False
-            # a fit squashed or stretched against the template's proportions has failed
-            hw = np.ptp(lm, axis=0)
-            if not (1.0 / self.size_ratio <= (hw[1] / max(hw[0], 1e-6)) / self._aspect
-                    <= self.size_ratio):
-                return False
-        return True
+        if anchor is None:
+            return True
+        bw = anchor["box"][2]
+        r = _diag(lm) / anchor["diag"]
+        if not (1.0 / self.size_ratio <= r <= self.size_ratio):
+            return False
+        # the face may move between re-anchorings, but not far: an AAM caught one feature off
+        # (brows on the hair, eyes on the brows) sits ~0.2 box widths from where the box
+        # template puts the face
+        if np.hypot(cx - anchor["centre"][0], cy - anchor["centre"][1]) > self.shift * bw:
+            return False
+        if prev is not None:
+            pc = prev.landmarks.mean(axis=0)
+            if np.hypot(cx - pc[0], cy - pc[1]) > self.jump * bw:
+                return False  # a head does not jump that far in one frame
+        # a fit squashed or stretched against the template's proportions has failed
+        hw = np.ptp(lm, axis=0)
+        ratio = (hw[1] / max(hw[0], 1e-6)) / anchor["aspect"]
+        return 1.0 / self.size_ratio <= ratio <= self.size_ratio
 
-    def _detect(self, gray: np.ndarray):
+    def _detect(self, gray: np.ndarray, prev=None):
+        """Haar detection of the largest face and a fit from its box: ``(fit, anchor)`` or
+        ``(None, None)``. The anchor is committed by the caller only if the fit is taken.
+
+        The cascade often returns a second, nested box for the same face (one around hair and
+        forehead, one around the face proper), and the texture residual of an AAM built from
+        synthetic faces barely tells the two fits apart on a real face. So every box whose centre
+        lies inside the largest is tried; among the plausible fits, those continuing the previous
+        frame's track (``prev``: centroid within ``max_shift`` box widths) come first, then the
+        lowest residual wins.
+        """
         self.detections += 1
         boxes = detect_faces(gray, **self.model.meta.get("detector", {}))
         if len(boxes) == 0:
-            return None
-        self.box = boxes[0].astype(np.float64)  # largest face
-        init = init_shape_from_box(self.model, self.box)
-        self._box_diag = _diag(init)
-        hw = np.ptp(init, axis=0)
-        self._aspect = float(hw[1] / max(hw[0], 1e-6))
+            return None, None
+        big = boxes[0]
+        centres = boxes[:, :2] + boxes[:, 2:] / 2
+        same = ((centres[:, 0] >= big[0]) & (centres[:, 0] <= big[0] + big[2])
+                & (centres[:, 1] >= big[1]) & (centres[:, 1] <= big[1] + big[3]))
+        tried = []
+        for box in boxes[same][:3]:
+            anchor = self._anchor(box)
+            fit = self._fit(gray, anchor["init"])
+            ok = self._plausible(fit, gray.shape, anchor)
+            near = False
+            if ok and prev is not None:
+                d = np.linalg.norm(fit.landmarks.mean(axis=0) - prev.landmarks.mean(axis=0))
+                near = bool(d <= self.shift * anchor["box"][2])
+            tried.append((not ok, not near, float(fit.residual), len(tried), fit, anchor))
+        tried.sort(key=lambda c: c[:4])
+        return tried[0][4], tried[0][5]
+
+    def _commit(self, anchor: dict) -> None:
+        self._anchor_now = anchor
+        self.box = anchor["box"]
         self._since = 0
-        return self._fit(gray, init)
 
     # -- the track -----------------------------------------------------------------------------
     def update(self, gray: np.ndarray):
         """Fit one frame; None when no plausible face is found (the track is then lost)."""
         self.frames += 1
         self._since += 1
+        shape = gray.shape
         if self.last is None:
-            res = self._detect(gray)
-            if res is not None and not self._plausible(res, gray.shape):
-                self.rejected += 1
+            res, anchor = self._detect(gray)
+            if res is not None and self._plausible(res, shape, anchor):
+                self._commit(anchor)
+            else:
+                self.rejected += res is not None
                 res = None
         else:
             res = self._fit(gray, self.last.landmarks)
-            if not self._plausible(res, gray.shape):
+            if not self._plausible(res, shape, self._anchor_now, self.last):
                 self.rejected += 1
                 res = None
             periodic = self.every > 0 and self._since >= self.every
             if res is None or res.residual > self.threshold or periodic:
-                fresh = self._detect(gray)  # also re-anchors the size check on the new box
-                if res is not None and not self._plausible(res, gray.shape):
-                    self.rejected += 1
-                    res = None
-                if fresh is not None and self._plausible(fresh, gray.shape) and (
-                        res is None or fresh.residual < res.residual):
+                fresh, anchor = self._detect(gray, self.last)
+                if (fresh is not None and self._plausible(fresh, shape, anchor)
+                        and (res is None or fresh.residual < res.residual)):
                     res = fresh
+                    self._commit(anchor)
+                elif res is not None:
+                    # the track is better than what the detector offers (a Haar box around
+                    # hair and forehead, say): keep it, and look again in `every` frames
+                    self._since = 0
         if res is None:
             self.reset()
             return None
