@@ -114,7 +114,7 @@ def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale) -> None:
 @click.option("--force", is_flag=True, help="Render even if the video and its truth are current.")
 @click.pass_obj
 def video(ctx: RunContext, output, schedule, fps, width, height, force) -> None:
-    """Render OUTPUT (mp4) of one synthetic person and its per-frame truth OUTPUT.h5."""
+    """Render a synthetic video OUTPUT (mp4) and its per-frame truth (OUTPUT with .h5)."""
     from ..pipeline.faces import TRUTH_SCHEMA, render_video
 
     cfg = ctx.stage_config("prepare", {"video_schedule": schedule, "video_fps": fps,
