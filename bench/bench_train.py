@@ -98,6 +98,7 @@ def main() -> None:
     def mae(w: np.ndarray) -> float:
         return float(np.mean(np.abs(forward(arch, np.asarray(w, np.float32), X) - y)))
 
+    gflops_before = gemm_gflops()
     runs: dict[str, list[dict]] = {"emoreact": [], "scipy_default": [], "scipy_vectorized": [],
                                    "scipy_default_float64": []}
     for rep in range(args.repeats):
@@ -119,7 +120,8 @@ def main() -> None:
             nfev = NP * (int(r.nit) + 1) if kw else int(r.nfev)
             runs[name].append({"seconds": t, "nfev": nfev, "mae": mae(r.x),
                                "generations": int(r.nit)})
-    gflops_peak = gemm_gflops()
+    # The machine is shared: the best of a measurement before and after the DE runs.
+    gflops_peak = max(gflops_before, gemm_gflops())
     n = X.shape[0]
     flop_gen = 2.0 * NP * n * (h * (60 + 1) + (h + 1))  # both layers' multiply-adds per generation
     out: dict = {"bench": "train_de", "network": "60-20-1 tanh", "samples": n, "NP": NP,

@@ -205,6 +205,8 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     cr_threshold = int(round(float(s.CR) * 65536))
     lo, hi = (-s.bound, s.bound) if s.bound else (None, None)
     rows = np.arange(P)
+    trial = np.empty_like(pop)
+    donor = np.empty_like(pop)
 
     def val_mae(w: np.ndarray) -> float:
         if val is None:
@@ -225,14 +227,18 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     for g in range(1, s.generations + 1):
         F = float(s.F) if s.dither is None else float(rng.uniform(*s.dither))
         r1, r2, r3 = select_donors(P, rng)
-        trial = pop[r1] - pop[r2]
+        # Equ. 15 into preallocated buffers: u = x_r3 + F (x_r1 - x_r2)
+        np.take(pop, r1, axis=0, out=trial)
+        np.take(pop, r2, axis=0, out=donor)
+        trial -= donor
         trial *= np.float32(F)
-        trial += pop[r3]
+        np.take(pop, r3, axis=0, out=donor)
+        trial += donor
         if lo is not None:
             np.clip(trial, lo, hi, out=trial)
         keep = np.frombuffer(rng.bytes(2 * P * D), dtype=np.uint16).reshape(P, D) >= cr_threshold
         keep[rows, rng.integers(0, D, size=P)] = False  # j_rand: one component always mutates
-        np.copyto(trial, pop, where=keep)
+        np.putmask(trial, keep, pop)
         trial_cost = population_loss(arch, trial, X1T, y, s.loss)
         evaluations += P
         better = trial_cost <= cost
