@@ -65,6 +65,37 @@ def _haar_rate(images: np.ndarray, boxes: np.ndarray) -> tuple[float, float]:
     return hits / len(images), (time.perf_counter() - t0) / len(images) * 1e3
 
 
+def _corner_offsets(n: int = 40) -> dict:
+    """Landmark exactness on clean renders (no shading, blur or noise; random pose and level):
+    the outermost at-least-half lip-covered pixel centre in the rows through each lip corner,
+    minus the stored corner x (positive = the drawn lip reaches beyond the point)."""
+    from dataclasses import replace
+
+    from emoreact.pipeline.faces import DEFAULTS, make_identity, render_one, sample_scene
+
+    rng = np.random.default_rng(0)
+    errs = []
+    for seed in range(n):
+        ident = replace(make_identity(100 + seed), glasses=0)
+        srng = np.random.default_rng(seed)
+        scene = sample_scene(srng, DEFAULTS, (128, 128))
+        scene.pose, scene.sunglasses = rng.uniform(-12, 12, 3), False
+        bg = np.zeros((128, 128, 3), np.uint8)
+        bg[:] = (0, 255, 0)
+        img, lm = render_one(ident, None, float(rng.uniform(1, 5)), scene, (128, 128), bg, srng,
+                             color=True, clean=True)
+        contrast = np.abs(ident.skin - ident.lip).sum()
+        for corner, step in ((48, -1), (54, 1)):
+            x, y = lm[corner]
+            rows = img[int(round(y)) - 1:int(round(y)) + 2].astype(float)
+            xs = np.arange(int(round(x)) - 8 * step, int(round(x)) + 5 * step, step)
+            cov = (np.abs(rows[:, xs] - ident.skin).sum(axis=2) / contrast).max(axis=0)
+            errs.append((xs[np.flatnonzero(cov > 0.5)[-1]] - x) * step)
+    e = np.array(errs)
+    return {"n": int(len(e)), "mean_px": round(float(e.mean()), 3), "sd_px": round(float(e.std()), 3),
+            "max_abs_px": round(float(np.abs(e).max()), 3)}
+
+
 def _shape_comparison(gen: np.ndarray, folder: str) -> dict:
     """Procrustes statistics of generator landmarks vs the real .pts faces (all, and the
     near-frontal half whose yaw mode lies within the generator's +-2 sd)."""
@@ -139,6 +170,7 @@ def main() -> None:
         "haar_detection_rate_test": round(rate, 4),
         "haar_detection_rate_all": round(all_rate, 4),
         "haar_ms_per_face": round(ms, 2),
+        "lip_corner_edge_offset": _corner_offsets(),
         "shape_statistics_vs_real": shapes,
     }, indent=1))
 
