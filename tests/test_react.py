@@ -387,3 +387,37 @@ def test_schedule_with_the_libraries_law(tiny_models):
     s = schedule_reactions(lv, np.ones(n, bool), FPS, lambda x: gesture_for_level(x, cfg))
     assert s.gestures[0].kind == "happy"
     assert s.gestures[0].duration == pytest.approx(float(cfg["happy_duration"][1]))
+
+
+def _clip_frames_and_truth(folder):
+    from emoreact.pipeline.artefacts import read_artefact
+
+    frames = [cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY) for f in iter_frames(folder / "clip.mp4")]
+    truth = read_artefact(folder / "clip.h5", "emoreact.video_truth", None)
+    return frames, np.asarray(truth["landmarks"], np.float64)
+
+
+def test_guarded_tracker_follows_and_recovers(tiny_models):
+    from emoreact.pipeline.aam import load_aam, nme
+    from emoreact.pipeline.react import GuardedTracker
+
+    aam = load_aam(tiny_models / "aam.h5")
+    frames, truth = _clip_frames_and_truth(tiny_models)
+    tr = GuardedTracker(aam, {"redetect_every": 0})
+    fits = [tr.update(g) for g in frames[:40]]
+    assert all(f is not None for f in fits)
+    assert tr.detections < 5  # tracking, not detecting every frame
+    err = nme(np.stack([f.landmarks for f in fits]).astype(np.float64), truth[:40])
+    assert np.median(err) < 0.12
+    # the face jumps by a third of the frame between two frames: the track must not follow a
+    # stale fit; the detector takes over and the landmarks land on the moved face
+    shift = frames[0].shape[1] // 3
+    moved = np.roll(frames[40], shift, axis=1)
+    moved[:, :shift] = int(np.median(frames[40]))
+    before = tr.detections
+    f = tr.update(moved)
+    assert tr.detections > before
+    if f is not None:  # found again: on the moved face
+        assert nme(f.landmarks.astype(np.float64), truth[40] + [shift, 0]) < 0.2
+    # a blank frame: no face, the track is dropped
+    assert tr.update(np.full_like(frames[0], 128)) is None and tr.last is None

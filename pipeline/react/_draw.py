@@ -30,7 +30,7 @@ UPPER_ARM = 0.111   # m, ARM_LINK2
 FOREARM = 0.171     # m, ARM_LINK3
 SHOULDER_Y = 0.111  # m, shoulder from the centre line
 SHOULDER_Z = 0.125  # m, shoulder above the waist-pitch axis
-PANEL_WIDTH = 260   # px, the side panel beside the video frame
+PANEL_WIDTH = 320   # px, the side panel beside the video frame
 _MIN_HEIGHT = 480   # px, frames smaller than this are enlarged (integer factor) so the panel reads well
 
 _COLOURS = {"sad": (200, 120, 40), "happy": (40, 170, 240), None: (160, 160, 160)}
@@ -204,7 +204,7 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
 
     Returns
     -------
-    ndarray, shape (k H, k W + 260, 3), uint8
+    ndarray, shape (k H, k W + 320, 3), uint8
         The frame enlarged by the smallest integer k giving at least 480 px height, and the panel.
     """
     h, w = image.shape[:2]
@@ -235,11 +235,12 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
     cv2.putText(panel, title, (10, 84), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (230, 230, 230), 1,
                 cv2.LINE_AA)
     fig = stick_figure(q_left, q_right, head)
-    fig_h = max(80, H - 84 - 120)
-    scale = fig_h / 0.62  # the figure spans about 0.62 m from hands up to the head
-    _draw_stick(panel, PANEL_WIDTH // 2, 92 + int(0.36 * scale), scale, fig,
-                _COLOURS.get(gesture, (160, 160, 160)))
     y0 = H - 8 - 7 * 14
+    # the figure reaches from the hands raised (z = 0.41 m) to the hands hanging (-0.16 m) and
+    # 0.39 m to each side (arms stretched out): fit that box between the title and the servos
+    scale = max(60.0, min((y0 - 24 - 92) / 0.59, (PANEL_WIDTH / 2 - 6) / 0.395))
+    _draw_stick(panel, PANEL_WIDTH // 2, 92 + int(0.42 * scale), scale, fig,
+                _COLOURS.get(gesture, (160, 160, 160)))
     cv2.putText(panel, "XIN-REN servos", (10, y0 - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                 (230, 230, 230), 1, cv2.LINE_AA)
     for i in range(7):
