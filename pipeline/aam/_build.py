@@ -16,8 +16,8 @@ from scipy.spatial import Delaunay
 
 from ..errors import ConfigError, InputError
 from ._detect import DETECTOR_DEFAULTS, detect_faces, init_shape_from_box, learn_box_template, match_box
-from ._fit import (ALGORITHMS, _Level, _to_level, fit_aam, level_image, prepare_image,
-                   prepare_tables, shape_diagonal)
+from ._fit import (ALGORITHMS, _Level, _to_level, estimated_ms, fit_aam, level_image,
+                   prepare_image, prepare_tables, shape_diagonal)
 from ._metrics import nme
 from ._model import AAM, ScaleModel, normalise_texture
 from ._procrustes import align_similarity, apply_similarity, generalised_procrustes, similarity_params
@@ -283,18 +283,22 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
         errors = np.random.default_rng(0).normal(0, 1, (200, 4)) * _DEFAULT_SPREAD + errors.mean(0)
     model.meta["init_errors"] = errors.tolist() if len(errors) <= 4000 else errors[:4000].tolist()
 
-    # quality threshold: texture residual at the true shapes
+    # quality threshold: texture residual at the true shapes of held-out faces (validation split
+    # when given: training faces are explained better than unseen ones and would set it too low)
     levels = [_Level(model, sm) for sm in scales]
     for lv in levels:
         lv.lim = np.sqrt(shape_var)
+    held = val_landmarks is not None and len(val_landmarks) >= 10
+    src_img, src_l = (val_images, np.asarray(val_landmarks, np.float64)) if held else (images, L)
     res = []
-    for i in rng.permutation(n)[:500]:
-        img = prepare_image(images[i], channels)
-        im, kx, ky = level_image(img, diag / shape_diagonal(L[i]))
-        res.append(levels[-1].residual(levels[-1].sample(im, _to_level(L[i], kx, ky))))
+    for i in rng.permutation(len(src_l))[:500]:
+        img = prepare_image(src_img[i], channels)
+        im, kx, ky = level_image(img, diag / shape_diagonal(src_l[i]))
+        res.append(levels[-1].residual(levels[-1].sample(im, _to_level(src_l[i], kx, ky))))
     model.residual_threshold = float(np.quantile(res, float(cfg["residual_quantile"]))
                                      * float(cfg["residual_margin"]))
     model.meta["residual_at_truth_median"] = float(np.median(res))
+    model.meta["residual_calibration"] = "validation" if held else "training"
 
     # regression cascade
     if any("sdm" in a for a in cfg["candidates"]):
@@ -401,20 +405,25 @@ def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, 
     table = []
     for combo in itertools.product(cands, repeat=len(model.scales)):
         plan = [{"algorithm": a, "iterations": iters[a]} for a in combo]
-        errs, ms = [], []
+        errs, ms, est = [], [], []
         for im, s_init, t in zip(imgs, inits, truth):
             r = fit_aam(model, im, s_init, plan=plan)
             errs.append(nme(r.landmarks, t))
             ms.append(r.time_ms)
+            est.append(estimated_ms(model, plan, r.level_iterations))
         table.append({"plan": list(combo), "nme_mean": float(np.mean(errs)),
-                      "nme_median": float(np.median(errs)), "ms_median": float(np.median(ms))})
+                      "nme_median": float(np.median(errs)), "ms_median": float(np.median(ms)),
+                      "est_ms_median": float(np.median(est))})
+    # the budget is applied to the deterministic cost estimate (same data, config and seed ->
+    # same plan); the measured times are stored beside it
     budget = float(cfg["time_budget_ms"])
-    ok = [r for r in table if r["ms_median"] <= budget] or table
+    ok = [r for r in table if r["est_ms_median"] <= budget] or table
     best = min(r["nme_mean"] for r in ok)
     near = [r for r in ok if r["nme_mean"] <= best * 1.01]
-    chosen = min(near, key=lambda r: r["ms_median"])
+    chosen = min(near, key=lambda r: r["est_ms_median"])
     model.plan = [{"algorithm": a, "iterations": iters[a]} for a in chosen["plan"]]
     model.meta["selection"] = {"faces": len(imgs), "init": source, "table": table,
                                "chosen": chosen["plan"]}
     log(f"fitting plan by measurement on {len(imgs)} faces ({source} inits): "
-        f"{' → '.join(chosen['plan'])}, NME {chosen['nme_mean']:.4f}, {chosen['ms_median']:.2f} ms")
+        f"{' → '.join(chosen['plan'])}, NME {chosen['nme_mean']:.4f}, {chosen['ms_median']:.2f} ms "
+        f"(estimated {chosen['est_ms_median']:.2f})")

@@ -14,7 +14,7 @@ from ._procrustes import align_similarity, apply_similarity
 __all__ = ["DETECTOR_DEFAULTS", "detect_faces", "init_shape_from_box", "learn_box_template",
            "match_box"]
 
-DETECTOR_DEFAULTS = {"scale_factor": 1.1, "min_neighbors": 4, "min_size_frac": 0.2}
+DETECTOR_DEFAULTS = {"scale_factor": 1.05, "min_neighbors": 4, "min_size_frac": 0.2}
 
 
 @lru_cache(maxsize=1)
@@ -26,7 +26,7 @@ def _cascade() -> cv2.CascadeClassifier:
     return cc
 
 
-def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.1, min_neighbors: int = 4,
+def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors: int = 4,
                  min_size_frac: float = 0.2) -> np.ndarray:
     """Frontal faces found by OpenCV's Haar cascade, largest first.
 

@@ -23,7 +23,7 @@ import numpy as np
 from ._model import AAM, ScaleModel, normalise_texture
 from ._warp import Frame, extend_frame_image
 
-__all__ = ["ALGORITHMS", "FitResult", "fit_aam", "prepare_image", "prepare_tables",
+__all__ = ["ALGORITHMS", "FitResult", "estimated_ms", "fit_aam", "prepare_image", "prepare_tables",
            "texture_residual"]
 
 ALGORITHMS = ("poic", "aic", "sdm", "sdm+poic")
@@ -48,6 +48,8 @@ class FitResult:
     iterations : int
         Iterations (gradient steps plus regression stages) over all levels.
     time_ms : float
+    level_iterations : tuple of int
+        Iterations per level, coarse to fine.
     """
 
     landmarks: np.ndarray
@@ -57,6 +59,7 @@ class FitResult:
     converged: bool
     iterations: int
     time_ms: float = 0.0
+    level_iterations: tuple = ()
 
 
 # ------------------------------------------------------------------------------ build tables
@@ -357,13 +360,12 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     if not np.all(np.isfinite(s)):
         raise ValueError("init_shape contains NaN")
     d0 = max(shape_diagonal(s), 1e-6)
-    total = 0
-    g = None
+    per_level = []
     for lv, sm, step in zip(levels, model.scales, plan):
         im, kx, ky = level_image(img, sm.factor * model.diagonal / d0)
         sl, _, _, _ = lv.project(_to_level(s, kx, ky), clip)
         sl, n = lv.run(step["algorithm"], im, sl, int(step.get("iterations", 10)), clip, tol)
-        total += n
+        per_level.append(int(n))
         s = _from_level(sl, kx, ky)
     g = lv.sample(im, sl)
     residual = lv.residual(g)
@@ -373,5 +375,31 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     c = model.appearance_params(b_s, b_g)
     return FitResult(landmarks=s.astype(np.float32), b_s=b_s.astype(np.float32),
                      c=c.astype(np.float32), residual=residual,
-                     converged=bool(residual <= model.residual_threshold), iterations=total,
-                     time_ms=(time.perf_counter() - t0) * 1e3)
+                     converged=bool(residual <= model.residual_threshold),
+                     iterations=int(sum(per_level)), time_ms=(time.perf_counter() - t0) * 1e3,
+                     level_iterations=tuple(per_level))
+
+
+def estimated_ms(model: AAM, plan: list[dict], level_iterations: tuple) -> float:
+    """A deterministic cost model of one fit, ms on one core: per level a fixed overhead (resize,
+    projection) plus, per iteration, a fixed Python/remap overhead and a term proportional to the
+    floating-point work of the algorithm. The constants were measured on the development machine
+    (see ``bench/bench_aam.py`` for real timings); they let the build choose the fitting plan by a
+    time budget without making the stored model depend on wall-clock noise."""
+    total = 0.0
+    for sm, step, n in zip(model.scales, plan, level_iterations):
+        D = sm.tex_mean.size
+        kg = sm.tex_modes.shape[1]
+        n_p = sm.basis.shape[1]
+        F = sm.tables["sdm_pixels"].size * model.channels if "sdm_pixels" in sm.tables else 0
+        poic = 0.10 + 1.3e-5 * D
+        aic = 0.23 + 7.2e-8 * (2 * D * n_p * kg + 4 * D * kg + 2 * D * n_p * n_p)
+        sdm = 0.14 + 2e-8 * F * n_p
+        a = step["algorithm"]
+        if a == "sdm+poic":
+            k = len(sm.tables.get("sdm_r", ()))
+            unit = (k * sdm + max(n - k, 0) * poic) / max(n, 1)
+        else:
+            unit = {"poic": poic, "aic": aic, "sdm": sdm}[a]
+        total += 0.06 + n * unit
+    return total
