@@ -421,3 +421,33 @@ def test_guarded_tracker_follows_and_recovers(tiny_models):
         assert nme(f.landmarks.astype(np.float64), truth[40] + [shift, 0]) < 0.2
     # a blank frame: no face, the track is dropped
     assert tr.update(np.full_like(frames[0], 128)) is None and tr.last is None
+
+
+def test_cli_react_holds_on_frames_without_a_face(tiny_models, tmp_path):
+    from emoreact.pipeline.artefacts import read_artefact
+
+    src = [f.image for f in iter_frames(tiny_models / "clip.mp4")]
+    gap = slice(30, 45)
+    h, w = src[0].shape[:2]
+    clip = tmp_path / "gap.avi"
+    wr = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), FPS, (w, h))
+    for i, img in enumerate(src):
+        wr.write(np.full_like(img, 128) if gap.start <= i < gap.stop else img)
+    wr.release()
+    models = {"--aam": "aam.h5", "--model": "model.h5", "--trajectories": "trajectories.h5",
+              "--fk": "xinren_fk.h5"}
+    opts = [a for opt, name in models.items() for a in (opt, str(tiny_models / name))]
+    code, _, err = _run(["--out", str(tmp_path), "react", str(clip), "--no-video", *opts])
+    assert code == 0, err
+    art = read_artefact(tmp_path / "react" / "gap" / "reaction.h5", "emoreact.reaction")
+    found = art["face_found"]
+    assert not found[gap].any() and found[:gap.start].mean() > 0.9
+    assert (art["schedule/hold"] == ~found).all()
+    held = np.flatnonzero(~found)
+    assert np.abs(art["hoap3/qd"][held]).max() == 0  # HOAP-3 holds still
+    q = art["hoap3/q"]
+    assert np.abs(q[gap] - q[gap.start - 1]).max() < 1e-12
+    sv = art["xinren/servos"]
+    assert np.abs(sv[gap] - sv[gap.start - 1]).max() == 0  # XIN-REN holds its commands
+    assert np.isnan(art["raw_level"][gap]).all() and np.isfinite(art["smoothed_level"][gap]).all()
+    assert not (tmp_path / "react" / "gap" / "annotated.mp4").exists()

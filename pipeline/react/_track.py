@@ -216,10 +216,12 @@ class GuardedTracker(AAMTracker):
                         and (res is None or fresh.residual < res.residual)):
                     res = fresh
                     self._commit(anchor)
-                elif res is not None:
-                    # the track is better than what the detector offers (a Haar box around
-                    # hair and forehead, say): keep it, and look again in `every` frames
+                elif res is not None and res.residual <= self.threshold:
+                    # a periodic look found nothing better than the track (a Haar box around
+                    # hair and forehead, say): keep the track, look again in `every` frames
                     self._since = 0
+                else:
+                    res = None  # the fit went bad and the detector finds no face: lost
         if res is None:
             self.reset()
             return None

@@ -10,8 +10,10 @@ with the targets.
 The seed takes the neutral face as "the sequence's initial shape"; a video need not start neutral,
 so here it is the median (after similarity alignment) of the frames whose smoothed level lies in
 the neutral band, or of the ``min_neutral`` frames nearest level 3 when fewer are in the band.
-On frames without a face the robot holds: the last seen face is repeated (before the first face,
-the neutral one), so the servos stay where they were.
+On frames without a face the robot holds: the IK runs on the face frames only and the commands
+are repeated over the frames between (before the first face: the rest commands ``C0``); the
+target there is the last seen face (the neutral one before the first), so the indicators compare
+a held face with a held robot.
 """
 
 from __future__ import annotations
@@ -136,7 +138,18 @@ def imitate_face(landmarks: np.ndarray, face_found: np.ndarray, smoothed: np.nda
     neutral, n_used = neutral_face(landmarks, found, smoothed, band, min_neutral)
     filled = _hold_fill(landmarks, found, neutral)
     targets = X.retarget_68_to_48(filled, neutral, robot_neutral=fk.s0)
-    servos = np.asarray(X.imitate(fk, targets, xcfg), dtype=np.float64)
+    # the IK (and its servo-trajectory predictor, Eq. 11-13) sees the face frames only; on the
+    # frames between, the commands are held exactly (before the first face: the rest C0)
+    seen = np.flatnonzero(found)
+    solved = np.asarray(X.imitate(fk, targets[seen], xcfg), dtype=np.float64)
+    servos = np.empty((found.size, solved.shape[1]))
+    last = np.asarray(fk.c0, dtype=np.float64)
+    k = 0
+    for t in range(found.size):
+        if found[t]:
+            last = solved[k]
+            k += 1
+        servos[t] = last
     sim = X.FaceRobotSimulator(X.SimulatorParams.from_config(xcfg), rng)
     robot = sim.run(servos, 1.0 / fps, fk.s0)["aligned"]
     metrics = X.similarity_metrics(targets, robot, servos, float(xcfg.get("b_s", 0.3)),
