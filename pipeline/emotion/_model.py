@@ -1,4 +1,4 @@
-"""The trained emotion model, its artefact ``model.h5`` (schema ``emoreact.model`` v1), and training.
+"""The trained emotion model, its artefact ``model.h5`` (``emoreact.model`` v1), and training.
 
 :func:`train_emotion` runs one method (``de``, ``backprop`` or ``hybrid``) on
 :class:`~._data.FeatureSplits` and returns an :class:`EmotionModel` with its training curve and

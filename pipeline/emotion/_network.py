@@ -1,4 +1,4 @@
-"""The feed-forward emotion-level network (seed 000, §3 D, Fig. 8): layout, forward passes, gradients.
+"""The feed-forward emotion-level network (seed 000, §3 D, Fig. 8): layout, passes, gradients.
 
 The network maps standardised AAM features to a continuous emotion level. Its weights and biases
 are held as one flat vector so that Differential Evolution (Equ. 15) can treat them as a point in
@@ -41,7 +41,7 @@ LEVEL_MIN, LEVEL_MAX = 1.0, 5.0
 
 #: ``tanh``, ``sigmoid`` and ``threshold``: the seed (§3 D) notes that DE permits a "linear
 #: threshold" activation, which backpropagation cannot use. We read it as Mitchell's linear
-#: threshold unit (the CMU code the seed ported): output +1 where the weighted sum is >= +0, else -1.
+#: threshold unit (the CMU code the seed ported): +1 where the weighted sum is >= +0, else -1.
 ACTIVATIONS = ("tanh", "sigmoid", "threshold")
 DIFFERENTIABLE = ("tanh", "sigmoid")
 LOSSES = ("l1", "l2")
@@ -248,7 +248,9 @@ def population_forward(arch: Architecture, pop: np.ndarray, X1T: np.ndarray) -> 
         raise ConfigError("network needs a hidden layer")
     # (P, h*(F+1)) slice -> (P*h, F+1): a copy only when pop has more columns than layer 1.
     w1 = pop[:, a0:b0]
-    w1 = w1.reshape(P * h, f + 1) if w1.flags.c_contiguous else np.ascontiguousarray(w1).reshape(P * h, f + 1)
+    if not w1.flags.c_contiguous:
+        w1 = np.ascontiguousarray(w1)
+    w1 = w1.reshape(P * h, f + 1)
     act = _act(arch.activation, w1 @ X1T).reshape(P, h, n)
     for k in range(1, len(blocks)):
         a, b, o, i = blocks[k]

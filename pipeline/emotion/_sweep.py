@@ -48,8 +48,8 @@ PAPER_TABLE2 = {
 }
 
 
-def _with(settings: TrainSettings, *, method: str | None = None, hidden=None, de: dict | None = None,
-          bp: dict | None = None) -> TrainSettings:
+def _with(settings: TrainSettings, *, method: str | None = None, hidden=None,
+          de: dict | None = None, bp: dict | None = None) -> TrainSettings:
     return dataclasses.replace(
         settings, method=method or settings.method,
         hidden=settings.hidden if hidden is None else tuple(hidden),
@@ -324,7 +324,8 @@ def _compare_verdict(rows: list[dict]) -> list[str]:
         gap = second["mae_mean"] - w["mae_mean"]
         se = float(np.hypot(w["mae_std"] / np.sqrt(max(w["n_seeds"], 1)),
                             second["mae_std"] / np.sqrt(max(second["n_seeds"], 1))))
-        verdict = "within noise (< 2 standard errors)" if gap < 2 * se else "beyond 2 standard errors"
+        verdict = ("within noise (< 2 standard errors)" if gap < 2 * se
+                   else "beyond 2 standard errors")
         out.append(f"At default settings {w['key'][0]} has the lowest MAE: {w['mae_mean']:.3f} vs "
                    f"{second['key'][0]} {second['mae_mean']:.3f} (Δ {gap:.3f} levels, {verdict}), "
                    f"success {w['success_mean']:.1f} vs {second['success_mean']:.1f} %, in "

@@ -1,7 +1,7 @@
 """A documented random *teacher* for tests and benchmarks: features with a known relation to level.
 
 Each subject has an identity offset in feature space (as faces differ between people); each face
-gets a latent level in [1, 5] and its features are ``identity + A · [ℓ, ℓ², nuisance] + noise``
+gets a latent level in [1, 5]; its features are ``identity + A · [ℓ, ℓ², nuisance] + noise``
 with a fixed random mixing ``A`` — so the level is recoverable from the features by a small
 network, but not exactly (identity and noise), as with real AAM features. Splits are
 subject-disjoint (70/10/20 of the subjects).
