@@ -93,7 +93,7 @@ def fit_aam_cmd(ctx: RunContext, data_path, model_path, features_path, algorithm
             model = load_aam(aam_path)
         else:
             model = _build(ctx, ds, data, aam_path, build_cfg)
-    if model.n_points != ds.n_points:
+    if ds.has_landmarks.any() and model.n_points != ds.n_points:
         raise InputError(f"{data}: {ds.n_points}-point landmarks, but {aam_path} has "
                          f"{model.n_points} points")
     plan = _plan_override(model, str(cfg["algorithm"]), cfg)
@@ -166,7 +166,7 @@ def _fit_all(ctx, ds, model, plan, cfg, fit_cfg, inputs, feats_out: Path, out_di
     }
     errs = np.full(n, np.nan)
     ok = detected & ds.has_landmarks
-    if ok.any():
+    if ok.any() and ds.n_points == P:
         errs[ok] = nme(lm[ok], ds.landmarks[ok])
     arrays["nme"] = errs.astype(np.float32)
     write_artefact(feats_out, FEATURES_SCHEMA, arrays,
@@ -180,9 +180,12 @@ def _fit_all(ctx, ds, model, plan, cfg, fit_cfg, inputs, feats_out: Path, out_di
     show = show[: int(cfg["overlay_faces"])]
     titles = [f"{'ok' if converged[i] else ('fail' if detected[i] else 'no face')} "
               f"{'' if np.isnan(errs[i]) else f'{errs[i]:.3f}'}" for i in show]
-    overlay_figure(ds.images[show], lm[show], ds.landmarks[show] if ds.has_landmarks.any() else None,
+    ref = ds.landmarks[show] if ds.has_landmarks.any() and ds.n_points == P else None
+    if ref is not None:
+        ref = np.where(ds.has_landmarks[show][:, None, None], ref, np.nan)
+    overlay_figure(ds.images[show], lm[show], ref,
                    titles, feats_out.with_name(OVERLAY_PNG))
-    te = np.isin(np.arange(n), test) & ok
+    te = np.isin(np.arange(n), test) & np.isfinite(errs)
     msg = (f"fit-aam: {n} faces, {detected.sum()} detected, {converged.sum()} converged, "
            f"{np.nanmedian(time_ms) if detected.any() else float('nan'):.2f} ms/fit (median)")
     if te.any():

@@ -33,7 +33,7 @@ BUILD_DEFAULTS: dict[str, Any] = {
     "poic_iterations": 20, "aic_iterations": 8,
     "sdm_stages": 3, "sdm_pixels": 1200, "sdm_perturbations": 12, "sdm_ridge": 0.05,
     "sdm_max_samples": 20000, "sdm_broad_fraction": 0.5, "sdm_spread": [0.06, 5.0, 0.05],
-    "candidates": ["poic", "aic", "sdm", "sdm+poic"], "time_budget_ms": 4.0,
+    "candidates": ["poic", "aic", "sdm"], "time_budget_ms": 4.0,
     "select_faces": 100, "residual_quantile": 0.99, "residual_margin": 1.25,
     "box_max_faces": 2000, **DETECTOR_DEFAULTS,
 }
@@ -376,15 +376,18 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
 
 
 def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, rng, log) -> None:
-    """Measure every combination of candidate algorithms per scale on held-out faces (from Haar
-    initialisations where detected, else perturbed truth) and keep the most accurate one within
-    the time budget (among those within 1 % of the best NME, the fastest)."""
+    """Measure every combination of candidate algorithms per scale on held-out faces and keep the
+    most accurate one within the time budget (among those within 1 % of the best score, the
+    cheapest). Two initialisation sets are scored, equally weighted: the Haar detections (the
+    deployment case) and perturbed truth from the broad ``sdm_spread`` Gaussian (worse starts, as
+    in tracking or from another detector) — a plan that only copes with easy starts loses."""
     if val_images is None or val_landmarks is None or len(val_landmarks) == 0:
         pick = rng.permutation(len(L))[: int(cfg["select_faces"])]
         vi, vl = [images[i] for i in pick], L[pick]
     else:
         pick = rng.permutation(len(val_landmarks))[: int(cfg["select_faces"])]
         vi, vl = [val_images[i] for i in pick], np.asarray(val_landmarks, np.float64)[pick]
+    sets = {}
     inits, truth, imgs = [], [], []
     det = model.meta["detector"]
     for im, t in zip(vi, vl):
@@ -394,36 +397,44 @@ def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, 
             inits.append(init_shape_from_box(model, found[j]))
             truth.append(t)
             imgs.append(im)
-    source = "haar"
-    if len(inits) < 10:
-        source = "perturbed"
-        imgs, truth = list(vi), list(vl)
-        inits = list(perturbed_inits(model.mean_shape, np.asarray(vl), errors, rng))
+    if len(inits) >= 10:
+        sets["haar"] = (imgs, inits, truth)
+    sc, rot, sh = (float(v) for v in cfg["sdm_spread"])
+    e = np.column_stack([rng.normal(0, sc, len(vl)), rng.normal(0, np.deg2rad(rot), len(vl)),
+                         rng.normal(0, sh, (len(vl), 2))])
+    sets["perturbed"] = (list(vi), list(perturbed_inits(model.mean_shape, np.asarray(vl), e, rng,
+                                                        jitter=0.0)), list(vl))
     iters = {"poic": int(cfg["poic_iterations"]), "aic": int(cfg["aic_iterations"]),
              "sdm": int(cfg["sdm_stages"]), "sdm+poic": int(cfg["poic_iterations"])}
     cands = [a for a in cfg["candidates"] if a in ALGORITHMS]
     table = []
     for combo in itertools.product(cands, repeat=len(model.scales)):
         plan = [{"algorithm": a, "iterations": iters[a]} for a in combo]
-        errs, ms, est = [], [], []
-        for im, s_init, t in zip(imgs, inits, truth):
-            r = fit_aam(model, im, s_init, plan=plan)
-            errs.append(nme(r.landmarks, t))
-            ms.append(r.time_ms)
-            est.append(estimated_ms(model, plan, r.level_iterations))
-        table.append({"plan": list(combo), "nme_mean": float(np.mean(errs)),
-                      "nme_median": float(np.median(errs)), "ms_median": float(np.median(ms)),
-                      "est_ms_median": float(np.median(est))})
+        row: dict[str, Any] = {"plan": list(combo)}
+        ms, est = [], []
+        for name, (imgs, inits, truth) in sets.items():
+            errs = []
+            for im, s_init, t in zip(imgs, inits, truth):
+                r = fit_aam(model, im, s_init, plan=plan)
+                errs.append(nme(r.landmarks, t))
+                ms.append(r.time_ms)
+                est.append(estimated_ms(model, plan, r.level_iterations))
+            row[f"nme_mean_{name}"] = float(np.mean(errs))
+            row[f"nme_median_{name}"] = float(np.median(errs))
+        row["score"] = float(np.mean([row[f"nme_mean_{k}"] for k in sets]))
+        row["ms_median"] = float(np.median(ms))
+        row["est_ms_median"] = float(np.median(est))
+        table.append(row)
     # the budget is applied to the deterministic cost estimate (same data, config and seed ->
     # same plan); the measured times are stored beside it
     budget = float(cfg["time_budget_ms"])
     ok = [r for r in table if r["est_ms_median"] <= budget] or table
-    best = min(r["nme_mean"] for r in ok)
-    near = [r for r in ok if r["nme_mean"] <= best * 1.01]
+    best = min(r["score"] for r in ok)
+    near = [r for r in ok if r["score"] <= best * 1.01]
     chosen = min(near, key=lambda r: r["est_ms_median"])
     model.plan = [{"algorithm": a, "iterations": iters[a]} for a in chosen["plan"]]
-    model.meta["selection"] = {"faces": len(imgs), "init": source, "table": table,
+    model.meta["selection"] = {"faces": len(vl), "inits": list(sets), "table": table,
                                "chosen": chosen["plan"]}
-    log(f"fitting plan by measurement on {len(imgs)} faces ({source} inits): "
-        f"{' → '.join(chosen['plan'])}, NME {chosen['nme_mean']:.4f}, {chosen['ms_median']:.2f} ms "
-        f"(estimated {chosen['est_ms_median']:.2f})")
+    log(f"fitting plan by measurement on {len(vl)} faces ({' + '.join(sets)} inits): "
+        f"{' → '.join(chosen['plan'])}, mean NME {chosen['score']:.4f}, "
+        f"{chosen['ms_median']:.2f} ms (estimated {chosen['est_ms_median']:.2f})")
