@@ -81,13 +81,20 @@ def _read_samples(path: Path) -> tuple[dict, dict]:
 @click.option("--partitions", type=int, default=None, help="Random partitions (default 10).")
 @click.option("--n-train", type=int, default=None, help="Training samples per partition.")
 @click.option("--n-test", type=int, default=None, help="Test samples per partition.")
+@click.option("--force", is_flag=True, help="Refit even if the artefact is current.")
 @click.pass_obj
 def fit_fk_cmd(ctx: RunContext, samples_file: str | None, partitions: int | None,
-               n_train: int | None, n_test: int | None) -> None:
+               n_train: int | None, n_test: int | None, force: bool) -> None:
     """Energy FK (Eq. 7-8) and comparators; Tables II-IV, Fig. 4 -> xinren_fk.h5."""
     cfg = ctx.stage_config("xinren", {"partitions": partitions, "n_train": n_train,
                                       "n_test": n_test})
     src = Path(samples_file) if samples_file else ctx.path("xinren_samples.h5")
+    out = ctx.path("xinren_fk.h5")
+    # the figure is the report's last file: with it present, the whole report was written
+    if not force and (_report_dir(ctx) / "fig4_point_deviation.png").is_file() and \
+            is_current(out, FK_SCHEMA, {"xinren": cfg}, [src], seed=ctx.seed):
+        ctx.echo(f"{out}: up to date (use --force to refit)")
+        return
     smp, attrs = _read_samples(src)
     c, s, s0, c0 = smp["servo"], smp["shape"], smp["s0"], smp["c0"]
     rng = ctx.rng(_STREAM, 2)
@@ -107,7 +114,6 @@ def fit_fk_cmd(ctx: RunContext, samples_file: str | None, partitions: int | None
     for k in ("shape_dev", "position_dev", "x_dev", "y_dev", "fit_seconds", "partitions"):
         arrays[f"evaluation/{k}"] = res[k]
     arrays["evaluation/kinds"] = res["kinds"]
-    out = ctx.path("xinren_fk.h5")
     write_artefact(out, FK_SCHEMA, arrays,
                    attrs={"simulator": attrs.get("simulator", {}),
                           "table2": res["table2"], "table3": res["table3"],
@@ -148,15 +154,22 @@ def _features_performer(path: Path) -> list[dict]:
 @click.option("--test-moments", type=int, default=None, help="Random T1 test moments (500).")
 @click.option("--landmarks", "landmarks_file", type=click.Path(dir_okay=False), default=None,
               help="Use the 68-point landmarks of a features.h5 as the performer sequence.")
+@click.option("--force", is_flag=True, help="Redo even if the artefact is current.")
 @click.pass_obj
 def imitate_cmd(ctx: RunContext, fk_file: str | None, g: float | None, solver: str | None,
                 performer_series: int | None, test_moments: int | None,
-                landmarks_file: str | None) -> None:
+                landmarks_file: str | None, force: bool) -> None:
     """IK imitation: Fig. 5-8, the g sweep and Table V -> xinren_imitation.h5."""
     cfg = ctx.stage_config("xinren", {"g": g, "solver": solver,
                                       "performer_series": performer_series,
                                       "test_moments": test_moments})
     src = Path(fk_file) if fk_file else ctx.path("xinren_fk.h5")
+    out = ctx.path("xinren_imitation.h5")
+    wanted = [src] + ([Path(landmarks_file)] if landmarks_file else [])
+    if not force and (_report_dir(ctx) / "fig8_methods.png").is_file() and \
+            is_current(out, IMITATION_SCHEMA, {"xinren": cfg}, wanted, seed=ctx.seed):
+        ctx.echo(f"{out}: up to date (use --force to redo)")
+        return
     art = read_artefact(src, FK_SCHEMA)
     models: dict = {k: FKModel.from_arrays(art.arrays, k, where=str(src))
                     for k in ("energy", "cubic", "bp")}
@@ -174,7 +187,6 @@ def imitate_cmd(ctx: RunContext, fk_file: str | None, g: float | None, solver: s
     ev = evaluate_imitation(models, params, ctx.rng(_STREAM, 3), cfg, progress=ctx.progress,
                             performer=performer)
     arrays = {k: v for k, v in ev.items() if isinstance(v, np.ndarray)}
-    out = ctx.path("xinren_imitation.h5")
     write_artefact(out, IMITATION_SCHEMA, arrays,
                    attrs={"table5": ev["table5"], "solver_rows": ev["solver_rows"],
                           "g": float(cfg["g"]), "solver": cfg["solver"]},
