@@ -129,7 +129,10 @@ def cli(ctx: click.Context, quiet: bool, debug: bool, seed: int | None,
 
 def _debug(ctx: click.Context) -> bool:
     obj = ctx.find_object(RunContext)
-    return bool(obj and obj.debug) or "--debug" in sys.argv
+    # the root's parsed --debug covers failures before RunContext exists (a bad --config file)
+    # when the CLI runs in-process (main(argv), click's test runner), where sys.argv lacks it
+    return bool(obj and obj.debug) or bool(ctx.find_root().params.get("debug")) \
+        or "--debug" in sys.argv
 
 
 def main(argv: list[str] | None = None) -> None:
