@@ -14,9 +14,9 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..pipeline.artefacts import is_current
+from ..pipeline.artefacts import is_current, read_header
 from ..pipeline.dataset import SCHEMA, SPLITS, write_dataset
-from ..pipeline.errors import ConfigError
+from ..pipeline.errors import ArtefactError, ConfigError, InputError
 from ._context import RunContext
 
 DATASET = "dataset.h5"
@@ -121,6 +121,17 @@ def video(ctx: RunContext, output, schedule, fps, width, height, force) -> None:
                                        "video_width": width, "video_height": height})
     path = Path(output)
     truth = path.with_suffix(".h5")
+    if path.suffix.lower() == ".h5":
+        raise ConfigError(f"{path}: OUTPUT names the video (e.g. .mp4); its truth is written "
+                          "beside it as .h5")
+    if truth.is_file():  # never replace another stage's artefact (e.g. OUTPUT dataset.mp4)
+        try:
+            found = read_header(truth)["schema"]
+        except ArtefactError as exc:
+            found = str(exc)
+        if found != TRUTH_SCHEMA:
+            raise InputError(f"{truth}: the truth file of {path.name} would replace it, but it "
+                             f"is not a video truth ({found}); choose another OUTPUT name")
     config = {"prepare": {k: v for k, v in cfg.items()}}
     if not force and path.is_file() and is_current(truth, TRUTH_SCHEMA, config, seed=ctx.seed):
         ctx.echo(f"prepare video: {path} is current (same config and seed); use --force to rebuild")
