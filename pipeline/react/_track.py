@@ -10,11 +10,14 @@ measured in the model's own warped frame, stays ordinary. So here:
 
 * the re-detection threshold adapts to the track: ``max(model threshold, factor × median
   residual of the last ``window`` accepted fits)``;
-* every fit must be geometrically plausible: finite, its centroid inside the frame, within
-  ``max_shift`` box widths of where the box template puts the face in the track's last Haar box
-  and within ``max_jump`` of the previous frame's, and its size within
-  ``size_ratio`` of the size and of the height/width proportion the box template gives for
-  that box;
+* every fit must be geometrically plausible: finite, its centroid inside the frame — within
+  ``max_shift`` box widths of where the box template puts the face for a fit started from a
+  Haar box (and for the track when the detector looks again), within ``max_jump`` of the
+  previous frame's for a tracked fit — and its size and height/width proportion within
+  ``size_ratio`` of those the box template gives for that box;
+* a tracked fit failing the size or proportion checks (the AAM slowly stretching the shape)
+  is first restarted from the box template moved to where the track is, without running the
+  detector; only if that fails too does the detector run;
 * the detector also runs every ``redetect_every`` frames to re-anchor the track (a missed
   detection then keeps the tracked fit);
 * a fit failing the checks drops the track and the detector runs again on the same frame; if
@@ -67,6 +70,8 @@ class GuardedTracker(AAMTracker):
         The track's last Haar box.
     rejected : int
         Fits refused by the checks.
+    restarts : int
+        Refits from the box template without the detector.
     """
 
     def __init__(self, model, cfg: dict | None = None):
@@ -85,6 +90,7 @@ class GuardedTracker(AAMTracker):
         self._anchor_now: dict | None = None
         self._since = 0
         self.rejected = 0
+        self.restarts = 0
 
     # -- helpers -------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -140,15 +146,16 @@ class GuardedTracker(AAMTracker):
         r = _diag(lm) / anchor["diag"]
         if not (1.0 / self.size_ratio <= r <= self.size_ratio):
             return False
-        # the face may move between re-anchorings, but not far: an AAM caught one feature off
-        # (brows on the hair, eyes on the brows) sits ~0.2 box widths from where the box
-        # template puts the face
-        if np.hypot(cx - anchor["centre"][0], cy - anchor["centre"][1]) > self.shift * bw:
-            return False
-        if prev is not None:
+        if prev is None:
+            # a fit from a Haar box: an AAM caught one feature off (brows on the hair, eyes on
+            # the brows) sits ~0.2 box widths from where the box template puts the face
+            if np.hypot(cx - anchor["centre"][0], cy - anchor["centre"][1]) > self.shift * bw:
+                return False
+        else:
+            # a tracked fit: the head moves, but does not jump far in one frame
             pc = prev.landmarks.mean(axis=0)
             if np.hypot(cx - pc[0], cy - pc[1]) > self.jump * bw:
-                return False  # a head does not jump that far in one frame
+                return False
         # a fit squashed or stretched against the template's proportions has failed
         hw = np.ptp(lm, axis=0)
         ratio = (hw[1] / max(hw[0], 1e-6)) / anchor["aspect"]
@@ -186,7 +193,18 @@ class GuardedTracker(AAMTracker):
         tried.sort(key=lambda c: c[:4])
         return tried[0][4], tried[0][5]
 
-    def _commit(self, anchor: dict) -> None:
+    def _restart(self, gray: np.ndarray, shape):
+        """Refit from the anchor's template shape placed on the last fit's centroid (no
+        detector): the cheap cure for a shape the fit has stretched over many frames."""
+        a = self._anchor_now
+        if a is None or self.last is None:
+            return None
+        init = a["init"] - a["init"].mean(axis=0) + self.last.landmarks.mean(axis=0)
+        res = self._fit(gray, init)
+        self.restarts += 1
+        return res if self._plausible(res, shape, a, self.last) else None
+
+    def _commit(self, anchor: dict, fit) -> None:
         self._anchor_now = anchor
         self.box = anchor["box"]
         self._since = 0
@@ -200,7 +218,7 @@ class GuardedTracker(AAMTracker):
         if self.last is None:
             res, anchor = self._detect(gray)
             if res is not None and self._plausible(res, shape, anchor):
-                self._commit(anchor)
+                self._commit(anchor, res)
             else:
                 self.rejected += res is not None
                 res = None
@@ -208,17 +226,23 @@ class GuardedTracker(AAMTracker):
             res = self._fit(gray, self.last.landmarks)
             if not self._plausible(res, shape, self._anchor_now, self.last):
                 self.rejected += 1
-                res = None
+                res = self._restart(gray, shape)
             periodic = self.every > 0 and self._since >= self.every
             if res is None or res.residual > self.threshold or periodic:
                 fresh, anchor = self._detect(gray, self.last)
-                if (fresh is not None and self._plausible(fresh, shape, anchor)
-                        and (res is None or fresh.residual < res.residual)):
+                fresh_ok = fresh is not None and self._plausible(fresh, shape, anchor)
+                if res is not None and fresh_ok and not self._plausible(res, shape, anchor):
+                    self.rejected += 1
+                    res = None  # the track has drifted off the face the detector sees
+                if fresh_ok and (res is None or fresh.residual < res.residual):
                     res = fresh
-                    self._commit(anchor)
+                    self._commit(anchor, res)
                 elif res is not None and res.residual <= self.threshold:
-                    # a periodic look found nothing better than the track (a Haar box around
-                    # hair and forehead, say): keep the track, look again in `every` frames
+                    # the track fits better than a fresh start: keep it; re-anchor on the new
+                    # box when it agrees with the track (a Haar box around hair and forehead
+                    # does not), and look again in `every` frames
+                    if fresh_ok:
+                        self._commit(anchor, res)
                     self._since = 0
                 else:
                     res = None  # the fit went bad and the detector finds no face: lost
