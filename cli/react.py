@@ -92,7 +92,8 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     folder = ctx.path("react", stem)
     out_h5 = folder / "reaction.h5"
     inputs = ([info.path] if info.kind == "video" else []) + list(paths.values())
-    full_cfg = {"react": cfg}
+    xcfg = _xinren_config(ctx, paths["fk"])
+    full_cfg = {"react": cfg, "xinren": xcfg}  # both shape the result: a change in either redoes it
     if (not force and info.kind == "video"
             and is_current(out_h5, SCHEMA, full_cfg, inputs, ctx.seed)):
         ctx.echo(f"{out_h5}: up to date (use --force to redo)")
@@ -127,7 +128,7 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     hoap = R.plan_hoap3(sched, cache, library, robot)
     xin = R.imitate_face(per.landmarks, per.face_found, smoothed, fk,
                          band=tuple(float(b) for b in library.cfg["neutral_band"]),
-                         xcfg=_xinren_config(ctx, paths["fk"]), fps=fps, rng=ctx.rng(7),
+                         xcfg=xcfg, fps=fps, rng=ctx.rng(7),
                          min_neutral=int(cfg["neutral_min_frames"]))
     plan_seconds = time.perf_counter() - t_plan
     band = tuple(float(b) for b in library.cfg["neutral_band"])

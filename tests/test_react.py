@@ -451,3 +451,11 @@ def test_cli_react_holds_on_frames_without_a_face(tiny_models, tmp_path):
     assert np.abs(sv[gap] - sv[gap.start - 1]).max() == 0  # XIN-REN holds its commands
     assert np.isnan(art["raw_level"][gap]).all() and np.isfinite(art["smoothed_level"][gap]).all()
     assert not (tmp_path / "react" / "gap" / "annotated.mp4").exists()
+    # same inputs and seed: identical arrays
+    code, _, err = _run(["--out", str(tmp_path), "react", str(clip), "--no-video", "--force",
+                         *opts])
+    assert code == 0, err
+    again = read_artefact(tmp_path / "react" / "gap" / "reaction.h5", "emoreact.reaction")
+    for name in ("landmarks", "smoothed_level", "hoap3/q", "hoap3/tau", "xinren/servos",
+                 "xinren/robot"):
+        np.testing.assert_array_equal(again[name], art[name], err_msg=name)
