@@ -36,7 +36,7 @@ SHEET = "dataset_contact_sheet.png"
 @click.option("--color/--gray", "color", default=None, help="BGR colour or grey images.")
 @click.option("--cmu-scale", type=click.Choice(["1", "2", "4"]), default=None,
               help="CMU: which scale to import (default the finest present).")
-@click.option("--force", is_flag=True, help="Rebuild even if dataset.h5 is current.")
+@click.option("--force", is_flag=True, help="Rebuild or re-import even if dataset.h5 is current.")
 @click.pass_context
 def prepare(cctx: click.Context, source, subjects, images_per_subject, image_size, color,
             cmu_scale, force) -> None:
@@ -57,7 +57,7 @@ def prepare(cctx: click.Context, source, subjects, images_per_subject, image_siz
     if source is None:
         _synthetic(ctx, cfg, out, force)
     else:
-        _import(ctx, cfg, out, source, cmu_scale)
+        _import(ctx, cfg, out, source, cmu_scale, force)
 
 
 def _summary(ds) -> str:
@@ -86,16 +86,36 @@ def _synthetic(ctx: RunContext, cfg: dict, out: Path, force: bool) -> None:
     ctx.echo(msg)
 
 
-def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale) -> None:
+def _source_files(folder: str) -> list[Path]:
+    """Every file an importer may read below ``folder`` (images and landmark files): the
+    dataset's ``inputs``, so a rerun over unchanged files can skip the import."""
+    from ..pipeline.importers import IMAGE_SUFFIXES
+
+    root = Path(folder)
+    if not root.is_dir():
+        return []  # the importer reports the missing folder
+    wanted = set(IMAGE_SUFFIXES) | {".pts", ".asf"}
+    return sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in wanted)
+
+
+def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale, force: bool) -> None:
     from ..pipeline.faces import contact_sheet
     from ..pipeline.importers import import_dataset
 
     kind, folder = source
+    config = {"prepare": cfg, "source": {"kind": kind, "folder": str(folder),
+                                         "cmu_scale": "" if cmu_scale is None else cmu_scale}}
+    files = _source_files(folder)
+    sheet = ctx.path(SHEET)
+    if not force and files and is_current(out, SCHEMA, config, files, seed=ctx.seed) and \
+            (sheet.exists() or not int(cfg["contact_sheet"])):
+        ctx.echo(f"prepare: {out} is current (same files, config and seed); use --force to "
+                 "re-import")
+        return
     ds = import_dataset(kind, folder, ctx.rng(1), size=int(cfg["image_size"]),
                         color=bool(cfg["color"]), progress=ctx.progress,
                         cmu_scale=None if cmu_scale is None else int(cmu_scale))
-    config = {"prepare": cfg, "source": {"kind": kind, "folder": str(folder)}}
-    write_dataset(out, ds, config=config, seed=ctx.seed)
+    write_dataset(out, ds, config=config, seed=ctx.seed, inputs=files)
     msg = f"prepare: imported {kind} from {folder} -> {out} ({_summary(ds)})"
     if int(cfg["contact_sheet"]) > 0:
         sheet = contact_sheet(ds, ctx.path(SHEET), n=int(cfg["contact_sheet"]))

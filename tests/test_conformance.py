@@ -107,6 +107,10 @@ class Stage:
     random: bool = True                            # does the seed shape its output?
     needs: tuple[str, ...] = ()                    # stages whose outputs in ``a`` it reads
     skips: bool = True                             # must a rerun skip the work?
+    sub: str = ""                                  # its --out is this subfolder of a, b, c
+
+    def out(self, folder: Path) -> Path:
+        return folder / self.sub if self.sub else folder
 
 
 def _teacher_features(folder: Path) -> Path:
@@ -124,6 +128,23 @@ def _teacher_features(folder: Path) -> Path:
                           attrs={"feature_names": list(FEATURE_NAMES)})
 
 
+def _pts_folder(a: Path) -> Path:
+    """Eight faces of ``a``'s synthetic data set as images with iBUG .pts files beside them."""
+    import cv2
+
+    from emoreact.pipeline.dataset import read_dataset
+
+    folder = a.parent / "pts_faces"
+    if not folder.is_dir():
+        folder.mkdir()
+        ds = read_dataset(a / "dataset.h5")
+        for i in range(8):
+            cv2.imwrite(str(folder / f"person{i}.png"), ds.images[i])
+            rows = "\n".join(f"{x + 1:.3f} {y + 1:.3f}" for x, y in ds.landmarks[i])
+            (folder / f"person{i}.pts").write_text(f"version: 1\nn_points: 68\n{{\n{rows}\n}}\n")
+    return folder
+
+
 def _react_models(a: Path) -> list[str]:
     return ["--aam", str(a / "aam.h5"), "--model", str(a / "model.h5"),
             "--trajectories", str(a / "trajectories.h5"), "--fk", str(a / "xinren_fk.h5")]
@@ -134,6 +155,11 @@ STAGES = [
           lambda o, a: ["prepare", "--subjects", "8", "--per-subject", "4", "--size", "64"],
           lambda o: {o / "dataset.h5": "emoreact.dataset"},
           overrides={"subjects": 8, "images_per_subject": 4, "image_size": 64}),
+    Stage("prepare --source", "prepare", "prepare",
+          lambda o, a: ["prepare", "--source", "pts", str(_pts_folder(a)), "--size", "48"],
+          lambda o: {o / "dataset.h5": "emoreact.dataset"},
+          lambda o, a: {o / "dataset.h5": sorted(_pts_folder(a).iterdir())},
+          overrides={"image_size": 48}, needs=("prepare",), sub="imported"),
     Stage("prepare video", "prepare", "prepare",
           lambda o, a: ["prepare", "video", str(o / "v.mp4"), "--width", "160", "--height", "120",
                         "--schedule", "0:3,0.4:1,0.8:3"],
@@ -213,8 +239,8 @@ class Build:
     broken: dict = field(default_factory=dict)   # stage -> why it cannot be checked
 
     def run(self, out: Path, stage: Stage, *extra: str, seed: int = 0, quiet: bool = True):
-        argv = ["--config", self.config, "--seed", str(seed), "--out", out,
-                *(["--quiet"] if quiet else []), *stage.argv(out, self.a), *extra]
+        argv = ["--config", self.config, "--seed", str(seed), "--out", stage.out(out),
+                *(["--quiet"] if quiet else []), *stage.argv(stage.out(out), self.a), *extra]
         return _invoke(argv)
 
 
@@ -288,8 +314,8 @@ def test_artefacts_carry_the_root_attributes(build, name):
 
     def check():
         for letter, out, seed in (("a", build.a, 0), ("c", build.c, 1)):
-            expected_inputs = stage.inputs(out, build.a)
-            for path, schema in stage.outputs(out).items():
+            expected_inputs = stage.inputs(stage.out(out), build.a)
+            for path, schema in stage.outputs(stage.out(out)).items():
                 art = read_artefact(path, schema)
                 assert art.schema_version == 1 and art.emoreact_version == __version__, path
                 created = dt.datetime.fromisoformat(art.created)
@@ -336,7 +362,8 @@ def test_same_seed_same_arrays_other_seed_differs(build, name):
 
     def check():
         changed = []
-        for (pa, schema), pb in zip(stage.outputs(build.a).items(), stage.outputs(build.b)):
+        for (pa, schema), pb in zip(stage.outputs(stage.out(build.a)).items(),
+                                      stage.outputs(stage.out(build.b))):
             xa, xb = _arrays(pa, schema), _arrays(pb, schema)
             assert sorted(xa) == sorted(xb), f"{pa.name}: datasets differ between runs"
             diff = [k for k in xa if not _same(xa[k], xb[k])]
@@ -356,7 +383,7 @@ def test_same_seed_same_arrays_other_seed_differs(build, name):
 @pytest.mark.parametrize("name", ARTEFACT_STAGES)
 def test_rerun_with_unchanged_inputs_skips_the_work(build, name):
     stage = _usable(build, name)
-    outputs = list(stage.outputs(build.a))
+    outputs = list(stage.outputs(stage.out(build.a)))
     before = {p: (p.stat().st_mtime_ns, _sha(p)) for p in outputs}
     code, out, err = build.run(build.a, stage, quiet=False)
 
@@ -488,14 +515,14 @@ def test_bad_input_is_one_line_touches_nothing_and_debug_shows_traceback(build, 
     if extra == ["<config>"]:
         config, extra = _bad_config(build, stage.section), []
     extra = _case_argv(build, stage, extra)
-    own = [] if extra[:1] == ["="] else stage.argv(build.a, build.a)
+    own = [] if extra[:1] == ["="] else stage.argv(stage.out(build.a), build.a)
     extra = [x for x in extra if x != "="]
-    if not all(p.is_file() for p in stage.outputs(build.a)):  # an earlier case removed them
+    if not all(p.is_file() for p in stage.outputs(stage.out(build.a))):  # an earlier case removed them
         assert build.run(build.a, stage)[0] == 0
     before = _snapshot(build.a)
 
     def run(*flags):
-        return _invoke(["--config", config, "--out", build.a, *flags, *own, *extra])
+        return _invoke(["--config", config, "--out", stage.out(build.a), *flags, *own, *extra])
 
     code, out, err = run()
     after = _snapshot(build.a)
