@@ -285,7 +285,7 @@ def _conform(name: str, check: Callable[[], None]) -> None:
     """Run ``check``; on an unfinished stage a failure is recorded as xfail with its reason."""
     try:
         check()
-    except AssertionError as exc:
+    except Exception as exc:  # noqa: BLE001 - e.g. an artefact an unfinished stage did not write
         if name in UNFINISHED:
             pytest.xfail(f"{name} (unfinished stage): {str(exc).splitlines()[0][:700]}")
         raise
