@@ -39,8 +39,8 @@ from ..aam import AAMTracker, detect_faces, fit_aam, init_shape_from_box
 __all__ = ["GuardedTracker", "TRACK_KEYS"]
 
 #: ``[react]`` keys the tracker reads.
-TRACK_KEYS = ("redetect_factor", "window", "size_ratio", "max_shift", "max_jump", "redetect_every",
-              "lost_residual", "crop")
+TRACK_KEYS = ("redetect_factor", "window", "size_ratio", "max_shift", "max_jump", "min_face",
+              "redetect_every", "lost_residual", "crop")
 
 
 def _diag(lm: np.ndarray) -> float:
@@ -57,7 +57,8 @@ class GuardedTracker(AAMTracker):
         ``redetect_factor`` (1.5), ``window`` (50), ``size_ratio`` (1.25), ``max_shift`` (0.15:
         the largest centroid offset from where the box template puts the face in the last Haar
         box, in box widths), ``max_jump`` (0.1: the largest centroid move between two frames,
-        in box widths), ``redetect_every``
+        in box widths), ``min_face`` (0.7: while a track exists the detector looks for faces at
+        least this fraction of its box), ``redetect_every``
         (25, 0 = never), ``lost_residual`` (0.9: a fit worse than this is never a face),
         ``crop`` (1.0: half-side of the fitting crop in units of the shape's size; 0 = whole
         frame).
@@ -82,6 +83,7 @@ class GuardedTracker(AAMTracker):
         self.size_ratio = float(cfg.get("size_ratio", 1.25))
         self.shift = float(cfg.get("max_shift", 0.15))
         self.jump = float(cfg.get("max_jump", 0.1))
+        self.min_face = float(cfg.get("min_face", 0.7))
         self.every = int(cfg.get("redetect_every", 25) or 0)
         self.lost_residual = float(cfg.get("lost_residual", 0.9))
         self.crop = float(cfg.get("crop", 1.0))
@@ -173,7 +175,14 @@ class GuardedTracker(AAMTracker):
         lowest residual wins.
         """
         self.detections += 1
-        boxes = detect_faces(gray, **self.model.meta.get("detector", {}))
+        opts = dict(self.model.meta.get("detector", {}))
+        if self._anchor_now is not None:
+            # a track exists: its face is about this big, so skip the cascade's small scales
+            # (most of its windows) — about twice as fast on a 400x300 webcam frame
+            side = min(gray.shape[:2])
+            opts["min_size_frac"] = max(float(opts.get("min_size_frac", 0.2)),
+                                        self.min_face * float(self._anchor_now["box"][2]) / side)
+        boxes = detect_faces(gray, **opts)
         if len(boxes) == 0:
             return None, None
         big = boxes[0]
