@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..errors import ConfigError, InputError
 from ._model import AAM, ScaleModel, normalise_texture
 from ._warp import Frame, extend_frame_image
 
@@ -243,7 +244,7 @@ class _Level:
 
     def sdm(self, img, s, clip, stages=None):
         if self.sdm_w is None:
-            raise ValueError("this model has no regression cascade (built without sdm)")
+            raise ConfigError("this AAM has no regression cascade (built without 'sdm' candidates)")
         rs = self.sdm_r if stages is None else self.sdm_r[:stages]
         for R in rs:
             s, *_ = self.project(self.sdm_step(img, s, R), clip)
@@ -260,7 +261,7 @@ class _Level:
             s, n1 = self.sdm(img, s, clip)
             s, n2 = self.poic(img, s, iters, clip, tol)
             return s, n1 + n2
-        raise ValueError(f"unknown AAM fitting algorithm {algorithm!r} (known: {', '.join(ALGORITHMS)})")
+        raise ConfigError(f"unknown AAM fitting algorithm {algorithm!r} (known: {', '.join(ALGORITHMS)})")
 
 
 def runtime_levels(model: AAM) -> list[_Level]:
@@ -352,13 +353,15 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     """
     t0 = time.perf_counter()
     plan = plan or model.plan
+    if len(plan) != len(model.scales):
+        raise ConfigError(f"fit plan has {len(plan)} steps but the model has {len(model.scales)} scales")
     clip = float(model.meta.get("shape_clip", 3.0) if clip is None else clip)
     tol = float(model.meta.get("tolerance", 0.05) if tol is None else tol)
     levels = runtime_levels(model)
     img = prepare_image(image, model.channels)
     s = np.asarray(init_shape, dtype=np.float64)
     if not np.all(np.isfinite(s)):
-        raise ValueError("init_shape contains NaN")
+        raise InputError("fit_aam: init_shape contains NaN or inf")
     d0 = max(shape_diagonal(s), 1e-6)
     per_level = []
     for lv, sm, step in zip(levels, model.scales, plan):

@@ -63,5 +63,7 @@ class AAMTracker:
                 fresh = self._detect(gray)
                 if fresh is not None and fresh.residual < res.residual:
                     res = fresh
-        self.last = res
+        # a fit that still fails the quality test is returned (flagged) but not tracked from:
+        # the next frame starts from a fresh detection instead of drifting with it
+        self.last = res if res is not None and res.residual <= self.redetect_residual else None
         return res
