@@ -240,6 +240,16 @@ def accuracy(models: dict, per, truth: np.ndarray, fps: float) -> dict:
                          for g in sched.gestures],
             "onsets": onset_delays(truth, sm, sched.gestures, band, fps)}
     out["neutral_band"] = list(band)
+    # the same, with a band as wide as the network's error on a neutral face
+    wide = (2.5, 3.5)
+    wcfg = {**models["lib"].cfg, "neutral_band": list(wide)}
+    sm = R.smooth_level(per.raw_level, fps, cfg)
+    sched = R.schedule_reactions(sm, per.face_found, fps, lambda x: gesture_for_level(x, wcfg))
+    out["kalman_band_2.5_3.5"] = {
+        "gestures": [{"kind": g.kind, "start_s": round(g.start / fps, 2),
+                      "level": round(g.level, 2), "duration_s": round(g.duration, 2)}
+                     for g in sched.gestures],
+        "onsets": onset_delays(truth, sm, sched.gestures, wide, fps)}
     return out
 
 

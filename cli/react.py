@@ -65,11 +65,14 @@ def _truth_beside(video: Path, n: int) -> np.ndarray | None:
 @click.option("--fps", "folder_fps", type=float, default=None,
               help="Frame rate of a folder of images [react] folder_fps.")
 @click.option("--max-frames", type=int, default=None, help="Read at most N frames (0 = all).")
+@click.option("--neutral-band", type=float, nargs=2, default=None, metavar="LOW HIGH",
+              help="No gesture while the smoothed level is inside this band "
+                   "([react] neutral_band; [] there = the trajectory library's).")
 @click.option("--no-video", is_flag=True, help="Skip annotated.mp4.")
 @click.option("--force", is_flag=True, help="Redo even if reaction.h5 is up to date.")
 @click.pass_obj
 def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path, smoothing,
-          folder_fps, max_frames, no_video, force) -> None:
+          folder_fps, max_frames, neutral_band, no_video, force) -> None:
     """React to VIDEO (any video OpenCV decodes, or a folder of frames).
 
     \b
@@ -79,9 +82,14 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     """
     cfg = ctx.stage_config("react", {"smoothing": smoothing, "folder_fps": folder_fps,
                                      "max_frames": max_frames,
+                                     "neutral_band": list(neutral_band) if neutral_band else None,
                                      "annotate": False if no_video else None})
     if int(cfg["max_frames"]) < 0:
         raise ConfigError(f"--max-frames must be >= 0, got {cfg['max_frames']}")
+    nb = list(cfg["neutral_band"])
+    if nb and not (len(nb) == 2 and 1.0 <= float(nb[0]) <= float(nb[1]) <= 5.0):
+        raise ConfigError(f"[react] neutral_band / --neutral-band must be [low, high] with "
+                          f"1 <= low <= high <= 5, got {nb}")
     from ..pipeline import react as R
 
     info = R.probe_video(video, float(cfg["folder_fps"]))  # bad video: one line, before any work
@@ -123,15 +131,15 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     n = per.n_frames
     t_plan = time.perf_counter()
     smoothed = R.smooth_level(per.raw_level, fps, cfg)
-    law, cache = R.gesture_law(library, robot)
+    law, cache, tcfg = R.gesture_law(library, robot, cfg["neutral_band"] or None)
+    band = tuple(float(b) for b in tcfg["neutral_band"])
     sched = R.schedule_reactions(smoothed, per.face_found, fps, law)
     hoap = R.plan_hoap3(sched, cache, library, robot)
     xin = R.imitate_face(per.landmarks, per.face_found, smoothed, fk,
-                         band=tuple(float(b) for b in library.cfg["neutral_band"]),
+                         band=band,
                          xcfg=xcfg, fps=fps, rng=ctx.rng(7),
                          min_neutral=int(cfg["neutral_min_frames"]))
     plan_seconds = time.perf_counter() - t_plan
-    band = tuple(float(b) for b in library.cfg["neutral_band"])
     truth = _truth_beside(info.path, n)
 
     folder.mkdir(parents=True, exist_ok=True)

@@ -459,3 +459,10 @@ def test_cli_react_holds_on_frames_without_a_face(tiny_models, tmp_path):
     for name in ("landmarks", "smoothed_level", "hoap3/q", "hoap3/tau", "xinren/servos",
                  "xinren/robot"):
         np.testing.assert_array_equal(again[name], art[name], err_msg=name)
+
+
+def test_cli_rejects_a_bad_neutral_band(tmp_path):
+    clip = tmp_path / "clip.mp4"
+    _write_video(clip, 3)
+    _one_line_error(_run(["--out", str(tmp_path), "react", str(clip), "--neutral-band", "3.5",
+                          "2.5"]), "neutral_band")

@@ -208,8 +208,17 @@ class HoapPlan:
     trajectories: list = field(default_factory=list)
 
 
-def gesture_law(library, robot) -> tuple[Callable[[float], tuple[str | None, float]], dict]:
+def gesture_law(library, robot, neutral_band=None
+                ) -> tuple[Callable[[float], tuple[str | None, float]], dict, dict]:
     """The scheduler's law backed by the trajectory library.
+
+    Parameters
+    ----------
+    library : TrajectoryLibrary
+    robot : pinocchio.Model
+    neutral_band : (float, float), optional
+        Override of the library's stored ``neutral_band`` (e.g. wider, for a network whose
+        error on a neutral face exceeds the library's band); the 4–8 s law is unchanged.
 
     Returns
     -------
@@ -219,20 +228,26 @@ def gesture_law(library, robot) -> tuple[Callable[[float], tuple[str | None, flo
         (longer than the law's where the library retimes a gesture that breaks a limit).
     cache : dict
         ``level -> Trajectory`` of every gesture decided, for :func:`plan_hoap3`.
+    cfg : dict
+        The ``[trajectory]`` config the law used.
     """
-    from ..hoap3 import gesture_for_level
+    from ..hoap3 import gesture_for_level, trajectory_for_level
 
+    cfg = dict(library.cfg)
+    if neutral_band is not None and len(neutral_band):
+        cfg["neutral_band"] = [float(b) for b in neutral_band]
     cache: dict[float, object] = {}
 
     def law(level: float):
-        kind, _ = gesture_for_level(level, library.cfg)
+        kind, _ = gesture_for_level(level, cfg)
         if kind is None:
             return None, 0.0
         if level not in cache:
-            cache[level] = library.at_level(level, model=robot)
+            # rebuilt from the stored via points for exactly this level and re-verified (RNEA)
+            cache[level] = trajectory_for_level(robot, library.limits, library.plans, level, cfg)
         return kind, float(cache[level].duration)
 
-    return law, cache
+    return law, cache, cfg
 
 
 def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
