@@ -31,6 +31,19 @@ def default_config_text() -> str:
     return resource_path("default.toml").read_text(encoding="utf-8")
 
 
+def _kind(value: Any) -> str | None:
+    """What a TOML value is, for the type check of user values (None: a list, not checked)."""
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, Mapping):
+        return "a table"
+    return None
+
+
 def _merge(base: dict[str, Any], over: Mapping[str, Any], where: str, strict: bool) -> None:
     for key, value in over.items():
         if value is None:
@@ -39,6 +52,12 @@ def _merge(base: dict[str, Any], over: Mapping[str, Any], where: str, strict: bo
         if strict and key not in base:
             known = ", ".join(sorted(base)) or "none"
             raise ConfigError(f"unknown config key {here!r} (known here: {known})")
+        # a string where the default is a number (or a bool, or a table) would only fail later,
+        # inside a stage, as an internal error; lists are left to the stage (some keys take a
+        # number or a list)
+        want, got = _kind(base.get(key)), _kind(value)
+        if strict and want is not None and got is not None and want != got:
+            raise ConfigError(f"config key {here!r} must be {want}, got {value!r}")
         if isinstance(value, Mapping) and isinstance(base.get(key), dict):
             _merge(base[key], value, here, strict)
         else:
