@@ -12,6 +12,7 @@ import click
 import numpy as np
 
 from ..pipeline.config import load_config, section
+from ..pipeline.errors import ConfigError
 
 T = TypeVar("T")
 
@@ -32,7 +33,11 @@ class RunContext:
                out_dir: str | None) -> "RunContext":
         base = load_config(config_file)  # validates the user's file early: one clear line
         run = base["run"]
-        return cls(quiet=quiet, debug=debug, seed=int(run["seed"] if seed is None else seed),
+        seed = run["seed"] if seed is None else seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            # numpy's SeedSequence takes non-negative integers only
+            raise ConfigError(f"--seed (or [run] seed) must be an integer >= 0, got {seed!r}")
+        return cls(quiet=quiet, debug=debug, seed=seed,
                    config_file=config_file, out=Path(out_dir if out_dir else run["out"]))
 
     # -- configuration -----------------------------------------------------------------------

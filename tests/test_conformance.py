@@ -398,12 +398,12 @@ def test_rerun_with_unchanged_inputs_skips_the_work(build, name):
 # ---------------------------------------------------------------------------------- bad input
 
 
-def _bad_config(build: Build, section: str) -> Path:
-    """The small config with one key the defaults do not have, in ``section``."""
-    p = build.root / f"unknown_key_{section}.toml"
+def _bad_config(build: Build, section: str, line: str = "no_such_key = 1") -> Path:
+    """The small config with ``line`` (default: a key the defaults do not have) in ``section``."""
+    p = build.root / f"bad_{section}_{hashlib.sha1(line.encode()).hexdigest()[:6]}.toml"
     header = f"[{section}]\n"
-    text = (SMALL.replace(header, header + "no_such_key = 1\n") if header in SMALL
-            else SMALL + "\n" + header + "no_such_key = 1\n")
+    text = (SMALL.replace(header, header + line + "\n") if header in SMALL
+            else SMALL + "\n" + header + line + "\n")
     p.write_text(text)
     return p
 
@@ -485,7 +485,9 @@ CASES = [
     ("react", "wrong schema", ["--aam", "{a}/model.h5"], 1, "emoreact.aam"),
     ("react", "impossible option", ["--max-frames", "-1"], 1, "--max-frames"),
     ("react", "failing check", ["--model", "{other_model}", "--force"], 1, "feature"),
-] + [(s.name, "unknown config key", ["<config>"], 1, "no_such_key") for s in STAGES]
+] + [(s.name, "unknown config key", ["<config>"], 1, "no_such_key") for s in STAGES] + [
+    (s.name, "config value of the wrong type", ["<config:type>"], 1, "must be a number")
+    for s in STAGES]
 
 
 def _case_argv(build: Build, stage: Stage, extra: list[str]) -> list[str]:
@@ -514,6 +516,11 @@ def test_bad_input_is_one_line_touches_nothing_and_debug_shows_traceback(build, 
     config = build.config
     if extra == ["<config>"]:
         config, extra = _bad_config(build, stage.section), []
+    elif extra == ["<config:type>"]:
+        key = {"prepare": "subjects", "xinren": "samples", "trajectory": "level_step",
+               "fit_aam": "tolerance", "train": "de_generations", "react": "kalman_q"}
+        config = _bad_config(build, stage.section, f'{key[stage.section]} = "zero"')
+        extra = []
     extra = _case_argv(build, stage, extra)
     own = [] if extra[:1] == ["="] else stage.argv(stage.out(build.a), build.a)
     extra = [x for x in extra if x != "="]
@@ -550,6 +557,19 @@ def test_bad_input_is_one_line_touches_nothing_and_debug_shows_traceback(build, 
          f"the failed --debug run created, changed or removed {touched(after, after_debug)}"),
     ] if bad]
     _conform(name, lambda: _assert(not problems, "; ".join(problems)))
+
+
+@pytest.mark.parametrize("seed, config", [("-1", None), (None, "seed = -3"), (None, "seed = 1.5")])
+def test_negative_or_fractional_seed_is_one_line(build, seed, config):
+    argv = ["--out", build.root / "seedless"]
+    if seed is not None:
+        argv = ["--seed", seed, *argv]
+    if config is not None:
+        argv = ["--config", _bad_config(build, "run", config), *argv]
+    code, out, err = _invoke([*argv, "xinren", "collect", "--samples", "10"])
+    assert code == 1 and out == "" and err.startswith("emoreact: error: ") and \
+        err.count("\n") == 1 and "seed" in err, err
+    assert not (build.root / "seedless").exists()
 
 
 # ------------------------------------------------------------------------ the installed command
