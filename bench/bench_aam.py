@@ -20,7 +20,7 @@ Peers run in their own venvs under ``bench/.peers/`` created here: menpofit
 Also: build time and peak memory (child-process max RSS) of ``emoreact`` model building for the
 default set and for 10× more faces (``--no-scaling`` skips it).
 
-Prints one JSON object. Usage: ``python bench/bench_aam.py [--quick] [--no-scaling] [--no-peers]``
+Prints one JSON object (also written to ``bench/results/bench_aam.json``). Usage: ``python bench/bench_aam.py [--quick] [--no-scaling] [--no-peers]``
 """
 
 from __future__ import annotations
@@ -333,6 +333,8 @@ def main() -> None:
             report["real"] = {"skipped": f"{REAL} not found"}
     if not args.no_scaling:
         report["build_scaling"] = scaling(prep, 10)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "bench_aam.json").write_text(json.dumps(report, indent=1))
     print(json.dumps(report, indent=1))
 
 
