@@ -275,8 +275,10 @@ def _usable(build: Build, name: str) -> Stage:
     stage = BY_NAME[name]
     if name in build.broken:
         why = build.broken[name]
-        if name in UNFINISHED or "does not import" in why:
-            pytest.skip(f"{name}: {why}")
+        if "does not import" in why or why.startswith("needs "):
+            pytest.skip(f"{name}: {why}")  # not there yet, or nothing to run it on
+        if name in UNFINISHED:
+            pytest.xfail(f"{name} (unfinished stage): {why}")
         pytest.fail(f"{name}: {why}")
     return stage
 
@@ -524,8 +526,10 @@ def test_bad_input_is_one_line_touches_nothing_and_debug_shows_traceback(build, 
     extra = _case_argv(build, stage, extra)
     own = [] if extra[:1] == ["="] else stage.argv(stage.out(build.a), build.a)
     extra = [x for x in extra if x != "="]
-    if not all(p.is_file() for p in stage.outputs(stage.out(build.a))):  # an earlier case removed them
-        assert build.run(build.a, stage)[0] == 0
+    # an earlier failing case may have removed them (react does): remake them first
+    if not all(p.is_file() for p in stage.outputs(stage.out(build.a))):
+        res = build.run(build.a, stage)
+        _conform(name, lambda: _assert(res[0] == 0, f"cannot remake its outputs: {res[2][-300:]}"))
     before = _snapshot(build.a)
 
     def run(*flags):
@@ -582,7 +586,8 @@ def test_installed_command_one_line_error_and_debug_traceback(build):
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     res = subprocess.run(base, capture_output=True, text=True, env=env)
     assert res.returncode == 1 and res.stdout == ""
-    assert res.stderr.splitlines() == [f"emoreact: error: {build.root / 'nope.h5'}: no such artefact"]
+    missing = build.root / "nope.h5"
+    assert res.stderr.splitlines() == [f"emoreact: error: {missing}: no such artefact"]
     res = subprocess.run(base[:1] + ["--debug"] + base[1:], capture_output=True, text=True, env=env)
     assert res.returncode == 1 and "Traceback (most recent call last)" in res.stderr
     assert res.stderr.strip().splitlines()[-1].startswith("emoreact: error: ")
