@@ -23,6 +23,9 @@ from ..pipeline.errors import ConfigError, InputError
 from ._context import RunContext
 
 _ARTEFACT = "trajectories.h5"
+# figures every build with plots writes (the demonstrations are always a happy and a sad one)
+_PLOTS = ("trajectory_right_arm.png", "trajectory_left_arm.png", "trajectory_stick.png",
+          "trajectory_demo_happy.png", "trajectory_demo_sad.png")
 
 
 def _hoap3():
@@ -72,7 +75,8 @@ def build(ctx: RunContext, output_path, happy_csv, sad_csv, level_step, rate_hz,
     if not cfg["urdf"]:  # the packaged model is an input too: editing it must trigger a rebuild
         inputs.append(str(resource_path(*h.ROBOT_URDF)))
     full = {"trajectory": cfg}
-    if not force and is_current(out, h.SCHEMA, full, inputs, ctx.seed):
+    plotted = no_plots or all((out.parent / "plots" / p).is_file() for p in _PLOTS)
+    if not force and plotted and is_current(out, h.SCHEMA, full, inputs, ctx.seed):
         ctx.echo(f"{out}: up to date (use --force to rebuild)")
         return
     model, limits = h.robot_and_limits(cfg)

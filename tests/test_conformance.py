@@ -620,3 +620,17 @@ def test_train_without_usable_test_rows(build, tmp_path):
     code, _, err = _invoke(["--quiet", "--out", tmp_path, "train", "--generations", "5",
                             "--population", "6", "--units", "2"])
     _conform("train", lambda: _assert(code == 0, f"exit {code}: {err.strip()[-300:]}"))
+
+
+def test_trajectory_rerun_with_plots_after_no_plots_draws_them(build):
+    """Resume must not skip output a previous run did not make: ``a`` was built --no-plots."""
+    stage = _usable(build, "trajectory build")
+    assert not (build.a / "plots").exists()
+    code, _, err = _invoke(["--quiet", "--config", build.config, "--out", build.a,
+                            "trajectory", "build", "--level-step", "2.0"])
+    assert code == 0, err
+    assert (build.a / "plots" / "trajectory_stick.png").stat().st_size > 1000
+    before = _snapshot(build.a)
+    code, _, err = _invoke(["--quiet", "--config", build.config, "--out", build.a,
+                            *stage.argv(build.a, build.a)])  # --no-plots again: current
+    assert code == 0 and _snapshot(build.a) == before, err
