@@ -222,12 +222,14 @@ def accuracy(models: dict, per, truth: np.ndarray, fps: float) -> dict:
     from emoreact.pipeline.hoap3 import gesture_for_level
 
     cfg = react_cfg()
-    band = tuple(float(b) for b in models["lib"].cfg["neutral_band"])
+    lib_band = tuple(float(b) for b in models["lib"].cfg["neutral_band"])
+    band = tuple(float(b) for b in cfg["neutral_band"]) if cfg["neutral_band"] else lib_band
+    tcfg = {**models["lib"].cfg, "neutral_band": list(band)}
     out = {"frames": per.n_frames, "face_found": float(per.face_found.mean()),
            "raw_mae": round(float(np.nanmean(np.abs(per.raw_level - truth))), 4),
            "raw_xcorr_lag_frames": xcorr_lag(per.raw_level, truth, int(fps)),
            "smoothers": {}}
-    law = lambda x: gesture_for_level(x, models["lib"].cfg)  # noqa: E731
+    law = lambda x: gesture_for_level(x, tcfg)  # noqa: E731
     for kind in ("kalman", "exponential", "none"):
         sm = R.smooth_level(per.raw_level, fps, {**cfg, "smoothing": kind})
         sched = R.schedule_reactions(sm, per.face_found, fps, law)
@@ -240,16 +242,16 @@ def accuracy(models: dict, per, truth: np.ndarray, fps: float) -> dict:
                          for g in sched.gestures],
             "onsets": onset_delays(truth, sm, sched.gestures, band, fps)}
     out["neutral_band"] = list(band)
-    # the same, with a band as wide as the network's error on a neutral face
-    wide = (2.5, 3.5)
-    wcfg = {**models["lib"].cfg, "neutral_band": list(wide)}
+    # the Kalman reaction with the trajectory library's own (narrower) band
+    lcfg = {**models["lib"].cfg, "neutral_band": list(lib_band)}
     sm = R.smooth_level(per.raw_level, fps, cfg)
-    sched = R.schedule_reactions(sm, per.face_found, fps, lambda x: gesture_for_level(x, wcfg))
-    out["kalman_band_2.5_3.5"] = {
+    sched = R.schedule_reactions(sm, per.face_found, fps, lambda x: gesture_for_level(x, lcfg))
+    out["kalman_with_library_band"] = {
+        "neutral_band": list(lib_band),
         "gestures": [{"kind": g.kind, "start_s": round(g.start / fps, 2),
                       "level": round(g.level, 2), "duration_s": round(g.duration, 2)}
                      for g in sched.gestures],
-        "onsets": onset_delays(truth, sm, sched.gestures, wide, fps)}
+        "onsets": onset_delays(truth, sm, sched.gestures, lib_band, fps)}
     return out
 
 
@@ -320,7 +322,8 @@ def main() -> None:
         print(json.dumps(res, indent=1))
         return
     info = probe_video(real)
-    band = tuple(float(b) for b in models["lib"].cfg["neutral_band"])
+    band = tuple(float(b) for b in cfg["neutral_band"]) if cfg["neutral_band"] else \
+        tuple(float(b) for b in models["lib"].cfg["neutral_band"])
     runs = {"emoreact": [], "dlib_detect": [], "dlib_tracking": []}
     keep = {}
     for _ in range(max(1, args.repeat)):

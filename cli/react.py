@@ -53,12 +53,13 @@ def _truth_beside(video: Path, n: int) -> np.ndarray | None:
 
 @click.command("react")
 @click.argument("video", type=click.Path(path_type=Path))
-@click.option("--aam", "aam_path", default=None, help="AAM artefact (default <out>/aam.h5).")
-@click.option("--model", "model_path", default=None,
+@click.option("--aam", "aam_path", type=click.Path(dir_okay=False), default=None,
+              help="AAM artefact (default <out>/aam.h5).")
+@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
               help="Emotion network (default <out>/model.h5).")
-@click.option("--trajectories", "traj_path", default=None,
+@click.option("--trajectories", "traj_path", type=click.Path(dir_okay=False), default=None,
               help="HOAP-3 gesture library (default <out>/trajectories.h5).")
-@click.option("--fk", "fk_path", default=None,
+@click.option("--fk", "fk_path", type=click.Path(dir_okay=False), default=None,
               help="XIN-REN forward-kinematics model (default <out>/xinren_fk.h5).")
 @click.option("--smoothing", type=click.Choice(["kalman", "exponential", "none"]), default=None,
               help="Level filter [react] smoothing.")
