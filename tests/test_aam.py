@@ -167,6 +167,20 @@ def test_residual_flags_failed_fits(split, model):
     assert (bad > good).all()
 
 
+def test_fit_on_noise_stays_bounded(model):
+    """No face at all: every algorithm returns finite landmarks of about the starting size and
+    place (the per-level divergence guard), and the quality test flags the fit."""
+    img = np.random.default_rng(4).integers(0, 256, (128, 128)).astype(np.uint8)
+    init = aam.init_shape_from_box(model, np.array([30, 30, 64, 64]))
+    for alg in ("poic", "aic", "sdm"):
+        r = aam.fit_aam(model, img, init, plan=[{"algorithm": alg, "iterations": 20}] * 2)
+        assert np.isfinite(r.landmarks).all()
+        ratio = np.ptp(r.landmarks, axis=0).max() / np.ptp(init, axis=0).max()
+        assert 1 / 2.3 < ratio < 2.3
+        assert np.linalg.norm(r.landmarks.mean(0) - init.mean(0)) < 64
+        assert not r.converged
+
+
 def test_save_load_round_trip(tmp_path, split, model):
     ds, _, _, te = split
     p = aam.save_aam(tmp_path / "aam.h5", model)

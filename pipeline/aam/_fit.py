@@ -318,6 +318,18 @@ def shape_diagonal(s: np.ndarray) -> float:
     return float(np.hypot(*ext))
 
 
+def _plausible_step(before: np.ndarray, after: np.ndarray, max_scale: float = 1.5,
+                    max_shift: float = 0.5) -> bool:
+    """Divergence guard for one level: the fitted shape must be finite, keep its size within a
+    factor ``max_scale`` and move its centroid by at most ``max_shift`` of its size."""
+    if not np.isfinite(after).all():
+        return False
+    d0, d1 = shape_diagonal(before), shape_diagonal(after)
+    if not (d0 / max_scale <= d1 <= d0 * max_scale):
+        return False
+    return float(np.linalg.norm(after.mean(0) - before.mean(0))) <= max_shift * d0
+
+
 def texture_residual(model: AAM, image: np.ndarray, landmarks: np.ndarray) -> float:
     """Texture residual (the fit-quality score) of ``landmarks`` on ``image`` at the finest level."""
     lv = runtime_levels(model)[-1]
@@ -366,8 +378,10 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     per_level = []
     for lv, sm, step in zip(levels, model.scales, plan):
         im, kx, ky = level_image(img, sm.factor * model.diagonal / d0)
-        sl, _, _, _ = lv.project(_to_level(s, kx, ky), clip)
-        sl, n = lv.run(step["algorithm"], im, sl, int(step.get("iterations", 10)), clip, tol)
+        s_in, _, _, _ = lv.project(_to_level(s, kx, ky), clip)
+        sl, n = lv.run(step["algorithm"], im, s_in, int(step.get("iterations", 10)), clip, tol)
+        if not _plausible_step(s_in, sl):
+            sl = s_in                     # a diverged level is undone rather than passed on
         per_level.append(int(n))
         s = _from_level(sl, kx, ky)
     g = lv.sample(im, sl)
