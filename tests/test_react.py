@@ -342,7 +342,14 @@ def test_cli_react_end_to_end(tiny_models):
     folder = tiny_models / "react" / "clip"
     art = read_artefact(folder / "reaction.h5", "emoreact.reaction")
     n = art.attrs["n_frames"]
-    assert n == 101 and art["landmarks"].shape == (n, 68, 2) and art["box"].shape == (n, 4)
+    truth = read_artefact(tiny_models / "clip.h5", "emoreact.video_truth", None)
+    assert n == truth["level"].shape[0] > 50
+    assert art["landmarks"].shape == (n, 68, 2) and art["box"].shape == (n, 4)
+    # tracked landmarks on the synthetic face, against its exact truth
+    from emoreact.pipeline.aam import nme
+
+    assert np.median(nme(art["landmarks"].astype(np.float64),
+                         truth["landmarks"].astype(np.float64))) < 0.1
     assert art["face_found"].mean() > 0.9
     for name in ("time", "residual", "raw_level", "smoothed_level", "schedule/gesture",
                  "schedule/clock", "schedule/hold"):
