@@ -69,16 +69,17 @@ def _summary(ds) -> str:
 
 
 def _synthetic(ctx: RunContext, cfg: dict, out: Path, force: bool) -> None:
-    from ..pipeline.faces import contact_sheet, render_dataset
+    from ..pipeline.faces import contact_sheet, render_dataset, shape_modes_path
 
     config = {"prepare": cfg}
     sheet = ctx.path(SHEET)
-    if not force and is_current(out, SCHEMA, config, seed=ctx.seed) and \
+    shipped = [shape_modes_path()]  # rebuilt identity modes make the data set stale
+    if not force and is_current(out, SCHEMA, config, shipped, seed=ctx.seed) and \
             (sheet.exists() or not int(cfg["contact_sheet"])):
         ctx.echo(f"prepare: {out} is current (same config and seed); use --force to rebuild")
         return
     ds = render_dataset(cfg, ctx.rng(1), progress=ctx.progress)
-    write_dataset(out, ds, config=config, seed=ctx.seed)
+    write_dataset(out, ds, config=config, seed=ctx.seed, inputs=shipped)
     msg = f"prepare: wrote {out} ({_summary(ds)})"
     if int(cfg["contact_sheet"]) > 0:
         contact_sheet(ds, sheet, n=int(cfg["contact_sheet"]))
@@ -135,7 +136,7 @@ def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale, force: boo
 @click.pass_obj
 def video(ctx: RunContext, output, schedule, fps, width, height, force) -> None:
     """Render a synthetic video OUTPUT (mp4) and its per-frame truth (OUTPUT with .h5)."""
-    from ..pipeline.faces import TRUTH_SCHEMA, render_video
+    from ..pipeline.faces import TRUTH_SCHEMA, render_video, shape_modes_path
 
     cfg = ctx.stage_config("prepare", {"video_schedule": schedule, "video_fps": fps,
                                        "video_width": width, "video_height": height})
@@ -153,10 +154,12 @@ def video(ctx: RunContext, output, schedule, fps, width, height, force) -> None:
             raise InputError(f"{truth}: the truth file of {path.name} would replace it, but it "
                              f"is not a video truth ({found}); choose another OUTPUT name")
     config = {"prepare": {k: v for k, v in cfg.items()}}
-    if not force and path.is_file() and is_current(truth, TRUTH_SCHEMA, config, seed=ctx.seed):
+    shipped = [shape_modes_path()]
+    if not force and path.is_file() and is_current(truth, TRUTH_SCHEMA, config, shipped,
+                                                   seed=ctx.seed):
         ctx.echo(f"prepare video: {path} is current (same config and seed); use --force to rebuild")
         return
     res = render_video(path, cfg, ctx.rng(2), truth_path=truth, seed=ctx.seed,
-                       progress=ctx.progress)
+                       progress=ctx.progress, inputs=shipped)
     ctx.echo(f"prepare video: wrote {res['video']} ({res['n_frames']} frames at {res['fps']:g} fps, "
              f"levels {res['level'].min():.1f}..{res['level'].max():.1f}) and truth {res['truth']}")

@@ -145,6 +145,13 @@ def _pts_folder(a: Path) -> Path:
     return folder
 
 
+def _shape_modes() -> Path:
+    """The shipped identity modes: an input of every synthetic face artefact."""
+    from emoreact.pipeline.faces import shape_modes_path
+
+    return shape_modes_path()
+
+
 def _react_models(a: Path) -> list[str]:
     return ["--aam", str(a / "aam.h5"), "--model", str(a / "model.h5"),
             "--trajectories", str(a / "trajectories.h5"), "--fk", str(a / "xinren_fk.h5")]
@@ -154,6 +161,7 @@ STAGES = [
     Stage("prepare", "prepare", "prepare",
           lambda o, a: ["prepare", "--subjects", "8", "--per-subject", "4", "--size", "64"],
           lambda o: {o / "dataset.h5": "emoreact.dataset"},
+          lambda o, a: {o / "dataset.h5": [_shape_modes()]},
           overrides={"subjects": 8, "images_per_subject": 4, "image_size": 64}),
     Stage("prepare --source", "prepare", "prepare",
           lambda o, a: ["prepare", "--source", "pts", str(_pts_folder(a)), "--size", "48"],
@@ -164,6 +172,7 @@ STAGES = [
           lambda o, a: ["prepare", "video", str(o / "v.mp4"), "--width", "160", "--height", "120",
                         "--schedule", "0:3,0.4:1,0.8:3"],
           lambda o: {o / "v.h5": "emoreact.video_truth"},
+          lambda o, a: {o / "v.h5": [_shape_modes()]},
           overrides={"video_width": 160, "video_height": 120,
                      "video_schedule": "0:3,0.4:1,0.8:3"}),
     Stage("xinren collect", "xinren", "xinren",

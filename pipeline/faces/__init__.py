@@ -14,7 +14,7 @@ from ._expression import OTHER_EXPRESSIONS, Expressiveness, level_controls
 from ._generate import (DEFAULTS, expression_landmarks, face_box, level_label, level_landmarks,
                         render_dataset, render_one, sample_scene)
 from ._render import Identity, Scene, draw_background, make_identity, render_face
-from ._shape import MIRROR, ShapeModel, load_shape_model, procrustes_align
+from ._shape import MIRROR, ShapeModel, load_shape_model, procrustes_align, shape_modes_path
 from ._sheet import contact_sheet
 from ._stats import shape_statistics
 from ._video import TRUTH_SCHEMA, VIDEO_DEFAULTS, parse_schedule, render_video
@@ -25,5 +25,5 @@ __all__ = [
     "render_dataset", "render_video", "render_face", "render_one", "expression_landmarks",
     "level_landmarks", "level_controls", "contact_sheet", "make_identity", "sample_scene",
     "draw_background", "face_box", "level_label", "load_shape_model", "procrustes_align",
-    "shape_statistics", "parse_schedule",
+    "shape_statistics", "parse_schedule", "shape_modes_path",
 ]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +21,7 @@ __all__ = [
     "LIP_INNER", "MIRROR",
     "procrustes_align",
     "align_to",
+    "shape_modes_path",
     "build_shape_modes",
     "ShapeModel",
     "load_shape_model",
@@ -200,12 +202,17 @@ class ShapeModel:
         return d @ self.modes.reshape(self.n_modes, -1).T
 
 
+def shape_modes_path() -> Path:
+    """The shipped ``datasets/face_shape_modes.npz``: an input of every synthetic artefact, so
+    rebuilding the modes makes those artefacts stale."""
+    return Path(str(resources.files("emoreact.datasets").joinpath("face_shape_modes.npz")))
+
+
 @functools.lru_cache(maxsize=4)
 def load_shape_model(path: str | None = None) -> ShapeModel:
     """The shipped identity shape model (or one from ``path``)."""
     if path is None:
-        src = resources.files("emoreact.datasets").joinpath("face_shape_modes.npz")
-        path = str(src)
+        path = str(shape_modes_path())
     try:
         with np.load(path) as z:
             return ShapeModel(z["mean"], z["modes"], z["variances"])

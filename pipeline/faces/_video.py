@@ -67,7 +67,7 @@ def level_schedule(schedule: np.ndarray, fps: float) -> tuple[np.ndarray, np.nda
 
 def render_video(path: str | os.PathLike, cfg: dict | None, rng: np.random.Generator,
                  schedule: str | np.ndarray | None = None, *, truth_path: str | os.PathLike | None = None,
-                 seed: int | None = None, progress=None) -> dict[str, Any]:
+                 seed: int | None = None, progress=None, inputs=()) -> dict[str, Any]:
     """Render an mp4 of one synthetic person following a level schedule, and its truth artefact.
 
     Parameters
@@ -88,6 +88,9 @@ def render_video(path: str | os.PathLike, cfg: dict | None, rng: np.random.Gener
     seed : int, optional
         Recorded in the truth artefact.
     progress : callable, optional
+    inputs : iterable of path-like, optional
+        Files the video was made from (e.g. the shipped shape modes), recorded with their
+        SHA-256 in the truth artefact's ``inputs``.
 
     Returns
     -------
@@ -152,7 +155,7 @@ def render_video(path: str | os.PathLike, cfg: dict | None, rng: np.random.Gener
                           "schedule": sched.tolist(), "markup": "ibug68"},
                    units={"time": "s", "level": "level 1..5", "landmarks": "px", "pose": "deg",
                           "box": "px"},
-                   config={"prepare": dict(cfg or {})}, seed=seed)
+                   config={"prepare": dict(cfg or {})}, seed=seed, inputs=inputs)
     return {"level": levels, "landmarks": lms, "pose": poses, "time": times, "fps": fps,
             "n_frames": n, "video": out, "truth": truth, "subject_seed": subject_seed}
 
