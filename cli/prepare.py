@@ -60,6 +60,13 @@ def prepare(cctx: click.Context, source, subjects, images_per_subject, image_siz
         _import(ctx, cfg, out, source, cmu_scale, force)
 
 
+def _dataset_keys(cfg: dict) -> dict:
+    """The [prepare] keys stored in (and checked against) dataset.h5: all but ``video_*``, which
+    shape only `prepare video` — changing them must not make dataset.h5, and every stage after
+    it, stale."""
+    return {k: v for k, v in cfg.items() if not k.startswith("video_")}
+
+
 def _summary(ds) -> str:
     counts = [len(np.unique(ds.subject[ds.split == k])) for k in range(len(SPLITS))]
     h, w = ds.image_size
@@ -71,7 +78,7 @@ def _summary(ds) -> str:
 def _synthetic(ctx: RunContext, cfg: dict, out: Path, force: bool) -> None:
     from ..pipeline.faces import contact_sheet, render_dataset, shape_modes_path
 
-    config = {"prepare": cfg}
+    config = {"prepare": _dataset_keys(cfg)}
     sheet = ctx.path(SHEET)
     shipped = [shape_modes_path()]  # rebuilt identity modes make the data set stale
     if not force and is_current(out, SCHEMA, config, shipped, seed=ctx.seed) and \
@@ -104,7 +111,7 @@ def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale, force: boo
     from ..pipeline.importers import import_dataset
 
     kind, folder = source
-    config = {"prepare": cfg, "source": {"kind": kind, "folder": str(folder),
+    config = {"prepare": _dataset_keys(cfg), "source": {"kind": kind, "folder": str(folder),
                                          "cmu_scale": "" if cmu_scale is None else cmu_scale}}
     files = _source_files(folder)
     sheet = ctx.path(SHEET)

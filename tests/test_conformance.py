@@ -643,3 +643,15 @@ def test_trajectory_rerun_with_plots_after_no_plots_draws_them(build):
     code, _, err = _invoke(["--quiet", "--config", build.config, "--out", build.a,
                             *stage.argv(build.a, build.a)])  # --no-plots again: current
     assert code == 0 and _snapshot(build.a) == before, err
+
+
+def test_prepare_video_keys_do_not_make_the_dataset_stale(build):
+    """``[prepare] video_*`` shape only `prepare video`: dataset.h5 (and all after it) stays."""
+    stage = _usable(build, "prepare")
+    path = build.a / "dataset.h5"
+    before = (path.stat().st_mtime_ns, _sha(path))
+    config = _bad_config(build, "prepare", "video_fps = 12.5")
+    code, out, err = _invoke(["--config", config, "--out", build.a, *stage.argv(build.a, build.a)])
+    assert code == 0 and "is current" in out, err
+    assert (path.stat().st_mtime_ns, _sha(path)) == before
+    assert "video_fps" not in tomllib.loads(read_artefact(path, "emoreact.dataset").config)["prepare"]
