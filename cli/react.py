@@ -194,6 +194,7 @@ def _write_video(ctx, R, info, path, per, smoothed, sched, hoap, xin, band, robo
 
     il, ir = arm_joint_indices(robot, "left"), arm_joint_indices(robot, "right")
     ih = head_joint_indices(robot)
+    span = max(2, int(round(10.0 * info.fps)))  # the sparkline shows the last 10 s
     frames = ctx.progress(R.iter_frames(info.path, info.fps, limit), total=per.n_frames,
                           desc="annotated.mp4", unit="frame")
     with R.VideoSink(path, info.fps) as sink:
@@ -212,7 +213,8 @@ def _write_video(ctx, R, info, path, per, smoothed, sched, hoap, xin, band, robo
                 clock=float(sched.clock[i]) if g is not None else 0.0,
                 duration=g.duration if g is not None else 0.0, hold=bool(sched.hold[i]),
                 q_left=hoap.q[i, il], q_right=hoap.q[i, ir], head=head, servos=xin.servos[i],
-                time_s=fr.time, verdict="" if g is None else ("ok" if hoap.ok[gi] else "LIMIT")))
+                time_s=fr.time, verdict="" if g is None else ("ok" if hoap.ok[gi] else "LIMIT"),
+                history=smoothed[max(0, i + 1 - span):i + 1]))
         if sink.n_frames != per.n_frames:
             raise InputError(f"{info.path}: decoded {sink.n_frames} frames on the second pass, "
                              f"{per.n_frames} on the first")

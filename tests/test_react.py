@@ -223,6 +223,10 @@ def test_annotated_frame_and_sink(tmp_path):
     assert (img == 0).all()  # input untouched
     b = annotate_frame(img, landmarks=None, **{**kw, "hold": True, "servos": None})
     assert a.shape == b.shape and not np.array_equal(a, b)
+    hist = np.r_[np.linspace(2, 4, 100), np.full(20, np.nan), np.full(30, 4.0)]
+    c = annotate_frame(np.zeros((300, 400, 3), np.uint8), landmarks=lm, **kw, history=hist)
+    d = annotate_frame(np.zeros((300, 400, 3), np.uint8), landmarks=lm, **kw)
+    assert c.shape == d.shape and not np.array_equal(c, d)  # the sparkline is drawn
     out = tmp_path / "a.mp4"
     with VideoSink(out, FPS) as sink:
         for _ in range(3):

@@ -168,11 +168,35 @@ def _draw_stick(img: np.ndarray, cx: int, cy: int, scale: float, fig: dict[str, 
             cv2.circle(img, (int(p[0]), int(p[1])), 3, (255, 255, 255), -1, cv2.LINE_AA)
 
 
+def _sparkline(img: np.ndarray, x: int, y: int, w: int, h: int, history: np.ndarray,
+               band: tuple[float, float]) -> None:
+    """The last seconds of the smoothed level, newest at the right, with the neutral band."""
+    def py(level):
+        return y + h - 1 - (np.clip(level, 1.0, 5.0) - 1.0) / 4.0 * (h - 1)
+
+    cv2.rectangle(img, (x, int(py(band[1]))), (x + w, int(py(band[0]))), (60, 60, 60), -1)
+    cv2.rectangle(img, (x, y), (x + w, y + h), (90, 90, 90), 1)
+    hist = np.asarray(history, dtype=np.float64)
+    n = hist.size
+    if n >= 2:
+        xs = x + w - (n - 1 - np.arange(n)) * (w / max(n - 1, 1))
+        ok = np.isfinite(hist)
+        pts = np.stack([xs, py(np.where(ok, hist, 3.0))], axis=1).round().astype(np.int32)
+        # draw only the runs with a level (no-face gaps stay empty)
+        edges = np.flatnonzero(np.diff(np.r_[0, ok.astype(int), 0]))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a >= 2:
+                cv2.polylines(img, [pts[a:b]], False, (80, 80, 240), 1, cv2.LINE_AA)
+    cv2.putText(img, "level, last seconds", (x + 3, y + 11), cv2.FONT_HERSHEY_SIMPLEX, 0.33,
+                (200, 200, 200), 1, cv2.LINE_AA)
+
+
 def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.ndarray | None,
                    raw: float, smoothed: float, band: tuple[float, float],
                    gesture: str | None, clock: float, duration: float, hold: bool,
                    q_left: np.ndarray, q_right: np.ndarray, head: np.ndarray | None,
-                   servos: np.ndarray | None, time_s: float, verdict: str = "") -> np.ndarray:
+                   servos: np.ndarray | None, time_s: float, verdict: str = "",
+                   history: np.ndarray | None = None) -> np.ndarray:
     """One frame of the annotated video.
 
     Parameters
@@ -201,6 +225,9 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
         Video time, s.
     verdict : str
         Short HOAP-3 verification verdict of the playing gesture (e.g. "ok", "torque").
+    history : ndarray, shape (k,), optional
+        The smoothed level of the last k frames up to this one (NaN: no face), drawn as a
+        sparkline when the panel has room.
 
     Returns
     -------
@@ -241,6 +268,9 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
     scale = max(60.0, min((y0 - 24 - 92) / 0.59, (PANEL_WIDTH / 2 - 6) / 0.395))
     _draw_stick(panel, PANEL_WIDTH // 2, 92 + int(0.42 * scale), scale, fig,
                 _COLOURS.get(gesture, (160, 160, 160)))
+    top = 92 + int(0.59 * scale) + 14
+    if history is not None and y0 - 24 - top >= 36:
+        _sparkline(panel, 10, top, PANEL_WIDTH - 20, y0 - 24 - top, history, band)
     cv2.putText(panel, "XIN-REN servos", (10, y0 - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                 (230, 230, 230), 1, cv2.LINE_AA)
     for i in range(7):
