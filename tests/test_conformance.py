@@ -11,7 +11,8 @@ folder and seed. The tests then check, per stage command:
 * same seed -> identical arrays (wall-clock measurements excepted); another seed changes some;
 * a rerun with unchanged inputs skips the work (the artefact is not rewritten);
 * a missing input, an artefact of the wrong schema, an impossible option and a ``--config`` file
-  with an unknown key each give one ``emoreact: error:`` line on stderr, no traceback, exit 1
+  with an unknown key (or a value of the wrong type) each give one ``emoreact: error:`` line on
+  stderr, no traceback, exit 1
   (2 for click usage errors), and leave every file in the output folder byte-identical; with
   ``--debug`` the same failure shows its traceback.
 
