@@ -28,6 +28,7 @@ from ._model import (
 from ._network import (
     ACTIVATIONS,
     Architecture,
+    PassBuffers,
     augment_T,
     forward,
     loss_and_grad,
@@ -39,6 +40,7 @@ from ._synthetic import teacher_features
 __all__ = [
     "ACTIVATIONS",
     "Architecture",
+    "PassBuffers",
     "BPResult",
     "BPSettings",
     "DEResult",

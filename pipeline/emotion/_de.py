@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ._network import Architecture, population_forward, population_loss
+from ._network import Architecture, PassBuffers, population_forward, population_loss
 
 __all__ = ["DESettings", "DEResult", "initial_population", "run_de", "select_donors"]
 
@@ -198,7 +198,8 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     if pop.shape != (P, D):
         raise ConfigError(f"initial population has shape {pop.shape}, expected {(P, D)}")
     t0 = time.perf_counter()
-    cost = population_loss(arch, pop, X1T, y, s.loss)
+    buffers = PassBuffers()  # the pass's work arrays, reused every generation
+    cost = population_loss(arch, pop, X1T, y, s.loss, buffers=buffers)
     evaluations = P
     # uint16 thresholds: binomial crossover from raw random bytes (exact to 1/65536 in CR),
     # cheaper than drawing P*D floats every generation.
@@ -227,19 +228,21 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     for g in range(1, s.generations + 1):
         F = float(s.F) if s.dither is None else float(rng.uniform(*s.dither))
         r1, r2, r3 = select_donors(P, rng)
-        # Equ. 15 into preallocated buffers: u = x_r3 + F (x_r1 - x_r2)
-        np.take(pop, r1, axis=0, out=trial)
-        np.take(pop, r2, axis=0, out=donor)
+        # Equ. 15 into preallocated buffers: u = x_r3 + F (x_r1 - x_r2). mode="clip" (the indices
+        # are in range anyway) lets take() write straight into `out`; the default "raise" copies
+        # through a temporary, 5x slower.
+        np.take(pop, r1, axis=0, out=trial, mode="clip")
+        np.take(pop, r2, axis=0, out=donor, mode="clip")
         trial -= donor
         trial *= np.float32(F)
-        np.take(pop, r3, axis=0, out=donor)
+        np.take(pop, r3, axis=0, out=donor, mode="clip")
         trial += donor
         if lo is not None:
             np.clip(trial, lo, hi, out=trial)
         keep = np.frombuffer(rng.bytes(2 * P * D), dtype=np.uint16).reshape(P, D) >= cr_threshold
         keep[rows, rng.integers(0, D, size=P)] = False  # j_rand: one component always mutates
         np.putmask(trial, keep, pop)
-        trial_cost = population_loss(arch, trial, X1T, y, s.loss)
+        trial_cost = population_loss(arch, trial, X1T, y, s.loss, buffers=buffers)
         evaluations += P
         better = trial_cost <= cost
         pop[better] = trial[better]

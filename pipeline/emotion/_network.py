@@ -29,6 +29,7 @@ __all__ = [
     "LEVEL_MID",
     "LEVEL_HALF",
     "Architecture",
+    "PassBuffers",
     "forward",
     "loss_and_grad",
     "population_forward",
@@ -221,7 +222,30 @@ def loss_and_grad(arch: Architecture, w: np.ndarray, X: np.ndarray, y: np.ndarra
     return value, grad
 
 
-def population_forward(arch: Architecture, pop: np.ndarray, X1T: np.ndarray) -> np.ndarray:
+class PassBuffers:
+    """Reusable work arrays for :func:`population_forward` / :func:`population_loss`.
+
+    A DE run evaluates a population of the same shape every generation; handing the same
+    ``PassBuffers`` to every call keeps the big ``(P*h1, n)`` first-layer activations (1.9 MB at
+    NP 50, 20 units, 480 samples) and the smaller per-layer arrays allocated once instead of
+    freshly mapped (and page-faulted) per generation. Results are bit-identical to a pass without
+    buffers; an array returned by a pass that used buffers is overwritten by the next such pass.
+    """
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+        """The array called ``name`` with this shape and dtype (allocated on first use)."""
+        a = self._arrays.get(name)
+        if a is None or a.shape != shape or a.dtype != dtype:
+            a = np.empty(shape, dtype=dtype)
+            self._arrays[name] = a
+        return a
+
+
+def population_forward(arch: Architecture, pop: np.ndarray, X1T: np.ndarray, *,
+                       buffers: PassBuffers | None = None) -> np.ndarray:
     """Unclipped levels of a whole population in one batched pass.
 
     The first layer of all ``P`` individuals is one ``(P*h1, F+1) @ (F+1, n)`` GEMM (the bias rides
@@ -234,28 +258,38 @@ def population_forward(arch: Architecture, pop: np.ndarray, X1T: np.ndarray) -> 
     pop : ndarray, shape (P, D), float32, C-contiguous
     X1T : ndarray, shape (F + 1, n), float32
         Transposed standardised features with a last row of ones (:func:`augment_T`).
+    buffers : PassBuffers, optional
+        Work arrays reused across calls (DE passes the same one every generation).
 
     Returns
     -------
     ndarray, shape (P, n)
-        Unclipped levels.
+        Unclipped levels. With ``buffers`` it is a view of a work array, valid until the next pass
+        with the same buffers.
     """
+    if buffers is None:
+        buffers = PassBuffers()
     P = pop.shape[0]
     n = X1T.shape[1]
+    dtype = np.result_type(pop.dtype, X1T.dtype)
     blocks = arch.blocks
     a0, b0, h, f = blocks[0]
     if len(blocks) == 1:  # no hidden layer is impossible (Architecture forbids it); kept general
         raise ConfigError("network needs a hidden layer")
-    # (P, h*(F+1)) slice -> (P*h, F+1): a copy only when pop has more columns than layer 1.
+    # (P, h*(F+1)) slice -> (P*h, F+1): copied into a work array only when pop has more columns
+    # than layer 1 (the GEMM needs the rows of all individuals at one stride).
     w1 = pop[:, a0:b0]
     if not w1.flags.c_contiguous:
-        w1 = np.ascontiguousarray(w1)
+        dense = buffers.get("w1", w1.shape, pop.dtype)
+        np.copyto(dense, w1)
+        w1 = dense
     w1 = w1.reshape(P * h, f + 1)
-    act = _act(arch.activation, w1 @ X1T).reshape(P, h, n)
+    z1 = np.matmul(w1, X1T, out=buffers.get("z0", (P * h, n), dtype))
+    act = _act(arch.activation, z1).reshape(P, h, n)
     for k in range(1, len(blocks)):
         a, b, o, i = blocks[k]
         m = pop[:, a:b].reshape(P, o, i + 1)
-        z = np.matmul(m[:, :, :-1], act)  # (P, o, n)
+        z = np.matmul(m[:, :, :-1], act, out=buffers.get(f"z{k}", (P, o, n), dtype))  # (P, o, n)
         z += m[:, :, -1:]
         act = z if k == len(blocks) - 1 else _act(arch.activation, z)
     out = act[:, 0, :]
@@ -274,12 +308,13 @@ def augment_T(X: np.ndarray, dtype=np.float32) -> np.ndarray:
 
 
 def population_loss(arch: Architecture, pop: np.ndarray, X1T: np.ndarray, y: np.ndarray,
-                    loss: str = "l1") -> np.ndarray:
+                    loss: str = "l1", *, buffers: PassBuffers | None = None) -> np.ndarray:
     """Training loss of every individual: ``(P,)`` mean L1 or L2 error of the unclipped level.
 
-    ``y`` is ``(n,)`` in the dtype of ``pop``.
+    ``y`` is ``(n,)`` in the dtype of ``pop``; ``buffers`` as in :func:`population_forward` (the
+    returned ``(P,)`` array is always new).
     """
-    out = population_forward(arch, pop, X1T)
+    out = population_forward(arch, pop, X1T, buffers=buffers)
     out -= y
     if loss == "l1":
         np.abs(out, out=out)
