@@ -63,6 +63,8 @@ def settings_from_config(cfg: Mapping[str, Any], method: str | None = None) -> T
             raise ConfigError(f"[train] units lists {len(hidden)} layers but layers = {layers}")
         if not 1 <= layers <= 4:
             raise ConfigError(f"[train] layers must be 1..4, got {layers}")
+        if min(hidden) < 1:
+            raise ConfigError(f"[train] units must be at least 1 per hidden layer, got {units}")
         de = DESettings(population=cfg["de_population"], generations=cfg["de_generations"],
                         F=cfg["de_F"], CR=cfg["de_CR"], dither=tuple(cfg["de_dither"]) or None,
                         init=tuple(cfg["de_init"]), bound=cfg["de_bound"],
@@ -267,9 +269,12 @@ def save_emotion_model(path: str | os.PathLike, model: EmotionModel, *, config: 
         attrs={"feature_names": list(model.feature_names), "architecture": model.arch.to_dict(),
                "method": model.method, "metrics": model.metrics,
                "level_map": [LEVEL_MID, LEVEL_HALF]},
-        units={"test/pred": "level 1..5", "test/level": "level 1..5", "curve/time_s": "s"},
-        array_attrs={"confusion3": {"rows": "true sad/neutral/happy",
-                                    "cols": "predicted sad/neutral/happy"}},
+        # A run whose test split has no usable rows stores no test arrays (nor their units).
+        units={k: u for k, u in (("test/pred", "level 1..5"), ("test/level", "level 1..5"),
+                                 ("curve/time_s", "s")) if k in arrays},
+        array_attrs={k: a for k, a in (("confusion3", {"rows": "true sad/neutral/happy",
+                                                      "cols": "predicted sad/neutral/happy"}),)
+                     if k in arrays},
         config=config, seed=seed, inputs=inputs)
 
 
