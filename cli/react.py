@@ -107,7 +107,6 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
             and is_current(out_h5, SCHEMA, full_cfg, inputs, ctx.seed)):
         ctx.echo(f"{out_h5}: up to date (use --force to redo)")
         return
-    out_h5.unlink(missing_ok=True)  # an old result must not sit beside half-new outputs
 
     from ..pipeline import aam as A
     from ..pipeline import hoap3 as H
@@ -143,6 +142,9 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     plan_seconds = time.perf_counter() - t_plan
     truth = _truth_beside(info.path, n)
 
+    # Only now, with every model loaded and the whole video read, is the old result retired: a run
+    # that fails earlier leaves it intact, and it never sits beside half-new outputs.
+    out_h5.unlink(missing_ok=True)
     folder.mkdir(parents=True, exist_ok=True)
     if cfg["annotate"]:
         _write_video(ctx, R, info, folder / "annotated.mp4", per, smoothed, sched, hoap, xin,
