@@ -76,12 +76,26 @@ def _frame_gradient(frame: Frame, tex: np.ndarray, channels: int) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
+def photometric_basis(modes: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """Orthonormal basis ``(D, kg + 2)`` of span(P_g, g̃, 1): the texture changes a warp update
+    should not try to explain (appearance, gain, bias; Matthews & Baker's linear photometric
+    variation)."""
+    D = mean.size
+    M = np.concatenate([modes.astype(np.float64), mean.astype(np.float64)[:, None],
+                        np.ones((D, 1))], axis=1)
+    q, r = np.linalg.qr(M)
+    keep = np.abs(np.diag(r)) > 1e-8 * max(1.0, np.abs(np.diag(r)).max())
+    return q[:, keep]
+
+
 def prepare_tables(sm: ScaleModel, channels: int, triangles: np.ndarray) -> None:
     """Precompute the gradient-fitter tables of one level into ``sm.tables``.
 
     ``dwx, dwy`` (N, n_p): Jacobian of the warp at the identity, ``Σ_v bary_v B_v``.
     ``grad_mean`` (D, 2), ``grad_modes`` (D, 2, kg): frame gradients of ``g̃`` and each mode.
-    ``poic_r`` (n_p, D): ``H^{-1} SD_po^T`` of project-out IC, SD projected out of span(P_g).
+    ``poic_r`` (n_p, D): ``H^{-1} SD_po^T`` of project-out IC, SD projected out of the
+    appearance subspace span(P_g) plus the gain and bias directions (g̃ and 1) that the
+    per-iteration normalisation (Equ. 2) removes from the error.
     ``tri_inv`` (T, 2, 2), ``vert_tri`` (P, T): composition tables (area weights).
     """
     f = sm.frame
@@ -96,7 +110,7 @@ def prepare_tables(sm: ScaleModel, channels: int, triangles: np.ndarray) -> None
         g_modes[:, :, j] = _frame_gradient(f, sm.tex_modes[:, j], channels)
     rep = np.repeat(np.arange(f.n_pixels), channels)              # pixel of each texture row
     sd = g_mean[:, :1] * dwx[rep] + g_mean[:, 1:] * dwy[rep]       # (D, n_p)
-    A = sm.tex_modes.astype(np.float64)
+    A = photometric_basis(sm.tex_modes, sm.tex_mean)
     sd_po = sd - A @ (A.T @ sd)
     H = sd_po.T @ sd_po
     R = np.linalg.solve(H + 1e-8 * np.trace(H) * np.eye(H.shape[0]), sd_po.T)
@@ -140,6 +154,8 @@ class _Level:
         self.A0 = np.ascontiguousarray(sm.tex_mean, dtype=np.float32)
         self.A = np.ascontiguousarray(sm.tex_modes, dtype=np.float32)
         self.At = np.ascontiguousarray(self.A.T)
+        self.Ap = np.ascontiguousarray(photometric_basis(sm.tex_modes, sm.tex_mean), dtype=np.float32)
+        self.Apt = np.ascontiguousarray(self.Ap.T)
         self.R = np.ascontiguousarray(t["poic_r"], dtype=np.float32)
         rep = np.repeat(np.arange(sm.frame.n_pixels), self.channels)
         self.dwx = np.ascontiguousarray(t["dwx"][rep], dtype=np.float32)
@@ -224,7 +240,7 @@ class _Level:
             c = self.At @ e
             grad = self.gmean + self.gmodes @ c                   # (D, 2)
             sd = grad[:, :1] * self.dwx + grad[:, 1:] * self.dwy  # (D, n_p)
-            sd_po = sd - self.A @ (self.At @ sd)
+            sd_po = sd - self.Ap @ (self.Apt @ sd)
             H = (sd_po.T @ sd_po).astype(np.float64)
             rhs = (sd_po.T @ e).astype(np.float64)
             dp = np.linalg.solve(H + 1e-6 * np.trace(H) / H.shape[0] * np.eye(H.shape[0]), rhs)
