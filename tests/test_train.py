@@ -20,6 +20,7 @@ from emoreact.pipeline.emotion import (
     BPSettings,
     DESettings,
     augment_T,
+    binomial_crossover,
     evaluate,
     forward,
     load_emotion_model,
@@ -123,6 +124,47 @@ def test_donors_are_distinct_and_np3_rule():
     assert np.all((r1 != np.arange(3)) & (r2 != np.arange(3)) & (r1 != r2))
     with pytest.raises(ConfigError, match=">= 3"):
         DESettings(population=2)
+
+
+def test_donors_are_uniform_over_ordered_triples():
+    # Every ordered triple of three distinct non-targets must be equally likely for every target
+    # (P = 5: 4*3*2 = 24 triples per target); a wrong skip order would bias or miss triples.
+    rng = np.random.default_rng(3)
+    P, n = 5, 6000
+    counts = np.zeros((P, P, P, P), dtype=int)
+    for _ in range(n):
+        r1, r2, r3 = select_donors(P, rng)
+        counts[np.arange(P), r1, r2, r3] += 1
+    for i in range(P):
+        c = counts[i]
+        assert np.count_nonzero(c) == 24 and c[i].sum() == c[:, i].sum() == c[:, :, i].sum() == 0
+        expected = n / 24
+        chi2 = float(((c[c > 0] - expected) ** 2 / expected).sum())
+        assert chi2 < 60.0, chi2  # 23 degrees of freedom: P(chi2 > 60) < 1e-4
+
+
+def test_binomial_crossover_rate_j_rand_and_exact_selection():
+    rng = np.random.default_rng(4)
+    P, D = 40, 300
+    pop = rng.standard_normal((P, D)).astype(np.float32)
+    mutant = rng.standard_normal((P, D)).astype(np.float32)
+    for CR in (0.0, 0.3, 0.9, 1.0):
+        trial = mutant.copy()
+        mask = binomial_crossover(trial, pop, CR, rng)
+        took = mask == -1
+        assert set(np.unique(mask)) <= {-1, 0}
+        # bit-exact choice between the two parents, never a blend
+        assert np.array_equal(trial[took], mutant[took])
+        assert np.array_equal(trial[~took], pop[~took])
+        assert took.sum(axis=1).min() >= 1  # j_rand
+        # rate CR (plus the forced j_rand), within 5 binomial standard deviations
+        rate = CR + (1 - CR) / D
+        sd = np.sqrt(rate * (1 - rate) / (P * D))
+        assert abs(took.mean() - rate) <= 5 * sd + 1e-12
+    a, b = mutant.copy(), mutant.copy()
+    binomial_crossover(a, pop, 0.5, np.random.default_rng(9))
+    binomial_crossover(b, pop, 0.5, np.random.default_rng(9))
+    assert np.array_equal(a, b)
 
 
 def test_de_finds_a_network_that_represents_the_target_exactly():

@@ -14,7 +14,14 @@ from ._data import (
     round_level,
     splits_from_arrays,
 )
-from ._de import DEResult, DESettings, initial_population, run_de, select_donors
+from ._de import (
+    DEResult,
+    DESettings,
+    binomial_crossover,
+    initial_population,
+    run_de,
+    select_donors,
+)
 from ._model import (
     METHODS,
     MODEL_SCHEMA,
@@ -53,6 +60,7 @@ __all__ = [
     "Standardiser",
     "TrainSettings",
     "augment_T",
+    "binomial_crossover",
     "evaluate",
     "forward",
     "glorot_init",

@@ -11,6 +11,12 @@ The seed's Table 2 includes a population of 3, for which rand/1 cannot draw thre
 from the target: with ``NP = 3`` the difference pair ``r1, r2`` is the two other members in random
 order and the base ``r3`` is drawn from all three with replacement (it may be the target itself).
 Sweeps mark that cell.
+
+Random stream, per generation: F (with dithering), then the donors (:func:`select_donors`, one
+``integers`` call), then the crossover (:func:`binomial_crossover`: raw 64-bit outputs of the bit
+generator split into 16-bit numbers, then ``integers`` for j_rand). The distributions are the
+textbook ones; the draws were re-laid for speed (a key matrix per generation, and ``rng.bytes`` for
+the crossover, before), so a seed gives other, equally valid, runs than with the first version.
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ import numpy as np
 from ..errors import ConfigError
 from ._network import Architecture, PassBuffers, population_forward, population_loss
 
-__all__ = ["DESettings", "DEResult", "initial_population", "run_de", "select_donors"]
+__all__ = ["DESettings", "DEResult", "binomial_crossover", "initial_population", "run_de",
+           "select_donors"]
 
 
 @dataclass
@@ -149,18 +156,71 @@ def select_donors(P: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndar
     """Indices ``r1, r2, r3`` (each ``(P,)``) for DE/rand/1, mutually distinct and distinct from
     the target when ``P >= 4``; the ``P == 3`` rule is in the module docstring."""
     if P >= 4:
-        # Three distinct non-target members per row: the smallest keys of a random matrix whose
-        # diagonal (the target) is excluded. (P, P) is tiny next to the network pass.
-        keys = rng.random((P, P))
-        keys[np.arange(P), np.arange(P)] = 2.0
-        r = np.argpartition(keys, 3, axis=1)[:, :3]
-        return r[:, 0], r[:, 1], r[:, 2]
+        # Sequential sampling without replacement in one draw: r1 uniform over the P-1 members
+        # other than the target i, r2 over the P-2 left, r3 over the P-3 left; a draw in [0, P-k)
+        # becomes a member index by stepping over the k excluded indices in increasing order.
+        # Uniform over ordered triples; ~20 small vector operations, no (P, P) key matrix.
+        i = np.arange(P)
+        u = rng.integers(0, np.array([P - 1, P - 2, P - 3]), size=(P, 3))
+        r1, r2, r3 = u[:, 0], u[:, 1], u[:, 2]
+        r1 += r1 >= i
+        lo, hi = np.minimum(i, r1), np.maximum(i, r1)
+        r2 += r2 >= lo
+        r2 += r2 >= hi
+        s0, s2 = np.minimum(lo, r2), np.maximum(hi, r2)
+        r3 += r3 >= s0
+        r3 += r3 >= lo + hi + r2 - s0 - s2  # the middle one of {i, r1, r2}
+        r3 += r3 >= s2
+        return r1, r2, r3
     i = np.arange(P)
     flip = rng.random(P) < 0.5
     r1 = (i + np.where(flip, 1, 2)) % P
     r2 = (i + np.where(flip, 2, 1)) % P
     r3 = rng.integers(0, P, size=P)
     return r1, r2, r3
+
+
+def binomial_crossover(trial: np.ndarray, pop: np.ndarray, CR: float,
+                       rng: np.random.Generator, *, work: np.ndarray | None = None) -> np.ndarray:
+    """Binomial crossover in place: ``trial`` keeps its (mutant) component with probability CR,
+    else takes the target's from ``pop``; one random component per row (j_rand) always mutates.
+
+    CR is applied to 1/65536: component ``j`` mutates when a uniform 16-bit number is below
+    ``round(CR * 65536)`` (CR = 1: all mutate; CR = 0: only j_rand). The 16-bit numbers are the raw
+    64-bit outputs of ``rng``'s bit generator, four per output — a quarter of the draws and none
+    of the copies of ``rng.bytes`` — and the choice is a branch-free bit select on the float32
+    words (``pop ^ ((pop ^ trial) & mask)``), so it is exact and does not depend on the mask.
+
+    Parameters
+    ----------
+    trial : ndarray, shape (P, D), float32, C-contiguous
+        Mutants on entry, trial vectors on return.
+    pop : ndarray, shape (P, D), float32, C-contiguous
+        Targets.
+    CR : float
+        Crossover probability in [0, 1].
+    rng : numpy.random.Generator
+    work : ndarray, shape (P, D), int32, optional
+        Scratch for the mask (reused across generations by :func:`run_de`).
+
+    Returns
+    -------
+    ndarray, shape (P, D), int32
+        The mask: -1 where the component came from the mutant, 0 where from the target.
+    """
+    P, D = trial.shape
+    if work is None:
+        work = np.empty((P, D), dtype=np.int32)
+    r16 = rng.bit_generator.random_raw((P * D + 3) // 4).view(np.uint16)[:P * D].reshape(P, D)
+    # (r16 - T) >> 31 is -1 (all bits set) exactly where r16 < T: the mutate mask, no branches.
+    np.subtract(r16, np.int32(int(round(float(CR) * 65536))), out=work, dtype=np.int32)
+    np.right_shift(work, 31, out=work)
+    work[np.arange(P), rng.integers(0, D, size=P)] = -1  # j_rand
+    t, p = trial.view(np.int32), pop.view(np.int32)
+    np.bitwise_xor(t, p, out=t)
+    np.bitwise_and(t, work, out=t)
+    np.bitwise_xor(t, p, out=t)
+    return work
 
 
 def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESettings,
@@ -201,13 +261,10 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     buffers = PassBuffers()  # the pass's work arrays, reused every generation
     cost = population_loss(arch, pop, X1T, y, s.loss, buffers=buffers)
     evaluations = P
-    # uint16 thresholds: binomial crossover from raw random bytes (exact to 1/65536 in CR),
-    # cheaper than drawing P*D floats every generation.
-    cr_threshold = int(round(float(s.CR) * 65536))
     lo, hi = (-s.bound, s.bound) if s.bound else (None, None)
-    rows = np.arange(P)
     trial = np.empty_like(pop)
     donor = np.empty_like(pop)
+    mask = np.empty((P, D), dtype=np.int32)
 
     def val_mae(w: np.ndarray) -> float:
         if val is None:
@@ -239,9 +296,7 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
         trial += donor
         if lo is not None:
             np.clip(trial, lo, hi, out=trial)
-        keep = np.frombuffer(rng.bytes(2 * P * D), dtype=np.uint16).reshape(P, D) >= cr_threshold
-        keep[rows, rng.integers(0, D, size=P)] = False  # j_rand: one component always mutates
-        np.putmask(trial, keep, pop)
+        binomial_crossover(trial, pop, s.CR, rng, work=mask)
         trial_cost = population_loss(arch, trial, X1T, y, s.loss, buffers=buffers)
         evaluations += P
         better = trial_cost <= cost
