@@ -266,10 +266,12 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     donor = np.empty_like(pop)
     mask = np.empty((P, D), dtype=np.int32)
 
+    val_buffers = PassBuffers()
+
     def val_mae(w: np.ndarray) -> float:
         if val is None:
             return float("nan")
-        lev = population_forward(arch, w[None, :], val[0])[0]
+        lev = population_forward(arch, w[None, :], val[0], buffers=val_buffers)[0]
         np.clip(lev, 1.0, 5.0, out=lev)
         return float(np.mean(np.abs(lev - val[1])))
 
