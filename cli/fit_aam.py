@@ -31,20 +31,29 @@ OVERLAY_PNG = "aam_fits.png"
 FIT_KEYS = ("algorithm", "overlay_faces")
 
 
-def _plan_override(model, algorithm: str, cfg: dict) -> list[dict] | None:
+def _algorithm_names(algorithm: str) -> list[str] | None:
+    """The algorithm names of ``--algorithm`` (None for the measured plan), checked before any
+    work so that a typo never rebuilds or replaces an artefact."""
     if algorithm in ("", "auto"):
         return None
     names = [a.strip() for a in algorithm.split(",")]
-    if len(names) == 1:
-        names = names * len(model.scales)
-    if len(names) != len(model.scales):
-        raise ConfigError(f"--algorithm: give one algorithm or one per scale ({len(model.scales)}), "
-                          f"got {algorithm!r}")
     from ..pipeline.aam import ALGORITHMS
 
     bad = [a for a in names if a not in ALGORITHMS]
     if bad:
         raise ConfigError(f"--algorithm: unknown {bad} (known: auto, {', '.join(ALGORITHMS)})")
+    return names
+
+
+def _plan_override(model, algorithm: str, cfg: dict) -> list[dict] | None:
+    names = _algorithm_names(algorithm)
+    if names is None:
+        return None
+    if len(names) == 1:
+        names = names * len(model.scales)
+    if len(names) != len(model.scales):
+        raise ConfigError(f"--algorithm: give one algorithm or one per scale ({len(model.scales)}), "
+                          f"got {algorithm!r}")
     if any("sdm" in a for a in names) and "sdm_r" not in model.scales[-1].tables:
         raise ConfigError("--algorithm: this model has no regression cascade (sdm)")
     iters = {"poic": cfg["poic_iterations"], "aic": cfg["aic_iterations"],
@@ -75,6 +84,7 @@ def fit_aam_cmd(ctx: RunContext, data_path, model_path, features_path, algorithm
         except ValueError:
             raise ConfigError(f"--scales: expected numbers like 0.5,1.0, got {scales!r}") from None
     cfg = ctx.stage_config("fit_aam", over)
+    _algorithm_names(str(cfg["algorithm"]))
     data = Path(data_path) if data_path else ctx.path("dataset.h5")
     if not data.is_file():
         raise InputError(f"{data}: no such data set (run 'emoreact prepare' first, or give --data)")

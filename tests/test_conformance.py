@@ -74,7 +74,7 @@ habib_generations = 2
 habib_popsize = 2
 """
 
-UNFINISHED = {"fit-aam", "train", "react"}  # being written by others: read-only here
+UNFINISHED: set[str] = set()  # every stage is finished: a failure is a failure
 
 #: datasets that hold wall-clock measurements, which no seed can make repeatable
 WALL_CLOCK = {
