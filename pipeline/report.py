@@ -238,18 +238,32 @@ def _section_react(out: Path, here: Path) -> str:
     runs = sorted(p for p in root.glob("*/reaction.h5")) if root.is_dir() else []
     if not runs:
         return _missing("react/<video>/reaction.h5", "emoreact react VIDEO")
-    parts = []
+    rows = ["| video | frames | face found | perception frames/s | smoothed level mean ± sd "
+            "(5–95 %) | MAE vs truth | HOAP-3 gestures (all verified?) | XIN-REN G^S / G^T / G^D |",
+            "|---|---|---|---|---|---|---|---|"]
+    figs = []
     for path in runs:
-        head = read_header(path, "emoreact.reaction", None)
-        a = head["attrs"]
-        summary = a.get("summary") if isinstance(a.get("summary"), dict) else {}
-        items = {k: v for k, v in {**a, **summary}.items()
-                 if isinstance(v, (int, float, str)) and len(str(v)) < 80}
-        stats = ", ".join(f"{k} {_fmt(v) if isinstance(v, float) else v}"
-                          for k, v in sorted(items.items()))
-        parts.append(f"**{path.parent.name}** — {stats}\n\n"
-                     + _figures(path.parent, here, ["level.png"]))
-    return "\n\n".join(parts)
+        art = read_artefact(path, "emoreact.reaction", None,
+                            names=["face_found", "smoothed_level", "gestures/kind",
+                                   "gestures/ok"])
+        a = art.attrs
+        found = art["face_found"]
+        lv = art["smoothed_level"][np.isfinite(art["smoothed_level"])]
+        kinds = list(art["gestures/kind"])
+        gest = ", ".join(f"{kinds.count(k)} {k}" for k in ("sad", "happy") if kinds.count(k))
+        ok = "yes" if bool(np.all(art["gestures/ok"])) else "NO"
+        level = (f"{lv.mean():.2f} ± {lv.std():.2f} ({np.percentile(lv, 5):.2f}–"
+                 f"{np.percentile(lv, 95):.2f})" if lv.size else "–")
+        mae = _fmt(a.get("truth_mae_smoothed")) if "truth_mae_smoothed" in a else "no truth"
+        rows.append(f"| {path.parent.name} | {len(found)} | {found.mean() * 100:.0f} % | "
+                    f"{_fmt(a.get('perception_fps'), 0)} | {level} | {mae} | "
+                    f"{gest or 'none'} ({ok}) | {_fmt(a.get('xinren_G_S'), 1)} / "
+                    f"{_fmt(a.get('xinren_G_T'), 1)} / {_fmt(a.get('xinren_G_D'), 1)} |")
+        figs.append(_figures(path.parent, here, ["level.png"]))
+    note = ("Perception frames/s counts decoding, detection, AAM tracking, features and the "
+            "network in this run (the annotated video is extra); `bench/bench_react.py` times it "
+            "against a dlib pipeline. Each folder also holds `annotated.mp4` and `frames.csv`.")
+    return "\n".join(rows) + "\n\n" + note + "\n\n" + "\n".join(figs)
 
 
 def _section_bench(out: Path, here: Path) -> str:
