@@ -69,11 +69,15 @@ def _truth_beside(video: Path, n: int) -> np.ndarray | None:
 @click.option("--neutral-band", type=float, nargs=2, default=None, metavar="LOW HIGH",
               help="No gesture while the smoothed level is inside this band "
                    "([react] neutral_band; [] there = the trajectory library's).")
+@click.option("--baseline-frames", type=int, default=None, metavar="N",
+              help="With a model trained with subject_baseline = median: the person's neutral is "
+                   "the median over the first N face frames (causal) instead of all of them "
+                   "(0; [react] baseline_frames).")
 @click.option("--no-video", is_flag=True, help="Skip annotated.mp4.")
 @click.option("--force", is_flag=True, help="Redo even if reaction.h5 is up to date.")
 @click.pass_obj
 def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path, smoothing,
-          folder_fps, max_frames, neutral_band, no_video, force) -> None:
+          folder_fps, max_frames, neutral_band, baseline_frames, no_video, force) -> None:
     """React to VIDEO (any video OpenCV decodes, or a folder of frames).
 
     \b
@@ -84,9 +88,13 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     cfg = ctx.stage_config("react", {"smoothing": smoothing, "folder_fps": folder_fps,
                                      "max_frames": max_frames,
                                      "neutral_band": list(neutral_band) if neutral_band else None,
+                                     "baseline_frames": baseline_frames,
                                      "annotate": False if no_video else None})
     if int(cfg["max_frames"]) < 0:
         raise ConfigError(f"--max-frames must be >= 0, got {cfg['max_frames']}")
+    if int(cfg["baseline_frames"]) < 0:
+        raise ConfigError(f"[react] baseline_frames / --baseline-frames must be >= 0, got "
+                          f"{cfg['baseline_frames']}")
     nb = list(cfg["neutral_band"])
     if nb and not (len(nb) == 2 and 1.0 <= float(nb[0]) <= float(nb[1]) <= 5.0):
         raise ConfigError(f"[react] neutral_band / --neutral-band must be [low, high] with "
@@ -126,7 +134,8 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     lost = tracker.lost_residual
     frames = ctx.progress(R.iter_frames(info.path, float(cfg["folder_fps"]), limit),
                           total=n_expected, desc=f"react {stem}", unit="frame")
-    per = R.perceive(frames, tracker, net, lost_residual=lost, features_fn=A.shape_features)
+    per = R.perceive(frames, tracker, net, lost_residual=lost, features_fn=A.shape_features,
+                     baseline_frames=int(cfg["baseline_frames"]))
     fps = info.fps
     n = per.n_frames
     t_plan = time.perf_counter()
@@ -158,6 +167,12 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
                   "lost_residual": lost, "perception_seconds": per.seconds,
                   "perception_fps": n / per.seconds if per.seconds > 0 else math.nan,
                   "plan_seconds": plan_seconds,
+                  # identity normalisation: the rule of the model and the person's neutral used
+                  "subject_baseline": net.baseline,
+                  "baseline_frames": int(cfg["baseline_frames"]),
+                  "baseline_rows": per.baseline_rows,
+                  "baseline": ({} if per.baseline is None else
+                               {k: float(v) for k, v in zip(per.feature_names, per.baseline)}),
                   "models": {k: str(p) for k, p in paths.items()}})
     if truth is not None:
         attrs["truth_mae_smoothed"] = float(np.nanmean(np.abs(smoothed - truth)))

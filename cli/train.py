@@ -40,6 +40,9 @@ def _model_name(method: str) -> str:
 @click.option("--units", type=int, default=None, help="Units per hidden layer.")
 @click.option("--activation", type=click.Choice(ACTIVATIONS), default=None,
               help="Hidden activation (threshold: DE only).")
+@click.option("--subject-baseline", type=click.Choice(["none", "median"]), default=None,
+              help="Identity normalisation [train] subject_baseline: 'median' reads every face "
+                   "relative to its person's median features.")
 @click.option("--population", type=int, default=None, help="DE population NP (>= 3).")
 @click.option("--generations", type=int, default=None, help="DE maximum generations.")
 @click.option("--F", "de_F", type=float, default=None, help="DE differential weight F.")
@@ -61,7 +64,7 @@ def _model_name(method: str) -> str:
 @click.option("--force", is_flag=True, help="Retrain even if the model is up to date.")
 @click.pass_obj
 def train(ctx: RunContext, method, features_path, output_path, layers, units, activation,
-          population, generations, de_F, de_CR, optimizer, lr, momentum, batch, epochs,
+          subject_baseline, population, generations, de_F, de_CR, optimizer, lr, momentum, batch, epochs,
           loss, time_budget, sweep, full, seeds, force) -> None:
     """Train the emotion-level network (1 very sad .. 5 very happy) on <out>/features.h5.
 
@@ -71,7 +74,7 @@ def train(ctx: RunContext, method, features_path, output_path, layers, units, ac
     Metrics are on the held-out (test-split) subjects.
     """
     overrides = {"method": method, "layers": layers, "units": units, "activation": activation,
-                 "de_population": population, "de_generations": generations, "de_F": de_F,
+                 "subject_baseline": subject_baseline, "de_population": population, "de_generations": generations, "de_F": de_F,
                  "de_CR": de_CR, "bp_optimizer": optimizer, "bp_lr": lr, "bp_momentum": momentum,
                  "bp_batch": batch, "bp_epochs": epochs, "time_budget": time_budget}
     if loss is not None:
@@ -116,7 +119,8 @@ def train(ctx: RunContext, method, features_path, output_path, layers, units, ac
     info = model.metrics["info"]
     if t.get("n", 0):
         ctx.echo(f"{out}: {settings.method} {'-'.join(map(str, model.arch.sizes))} "
-                 f"{model.arch.activation}, {info['train_seconds']:.1f} s; held-out "
+                 f"{model.arch.activation}, subject baseline {model.baseline}, "
+                 f"{info['train_seconds']:.1f} s; held-out "
                  f"{t['n']} faces / {t.get('subjects', 0)} subjects: MAE {t['mae']:.3f}, "
                  f"success {t['success']:.1f} %, 3-class {t['accuracy3']:.1f} %")
     else:

@@ -371,6 +371,17 @@ def test_cli_react_end_to_end(tiny_models):
         assert idx.min() == art["gestures/start"][i] and idx.max() < art["gestures/stop"][i]
     # the smoothed level follows the synthetic truth
     assert art.attrs["truth_mae_smoothed"] < 0.8
+    # identity normalisation: the default model reads the face relative to its median features
+    # over the video's face frames, and the artefact says which baseline was used
+    from emoreact.pipeline.aam import FEATURE_NAMES
+    from emoreact.pipeline.emotion import feature_baseline, load_emotion_model
+
+    assert art.attrs["subject_baseline"] == load_emotion_model(tiny_models / "model.h5").baseline
+    if art.attrs["subject_baseline"] == "median":
+        found = art["face_found"]
+        assert art.attrs["baseline_rows"] == found.sum() and art.attrs["baseline_frames"] == 0
+        np.testing.assert_allclose([art.attrs["baseline"][k] for k in FEATURE_NAMES],
+                                   feature_baseline(art["features"][found]), rtol=1e-5)
     assert art.attrs["xinren_G_S"] > 0 and 0 <= art.attrs["xinren_G_D"] <= 100
     rows = list(csv.reader((folder / "frames.csv").open()))
     assert len(rows) == n + 1 and "servo7" in rows[0] and "smoothed_level" in rows[0]

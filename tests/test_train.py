@@ -250,7 +250,9 @@ def test_model_round_trip_and_layout_check(tmp_path):
     loaded = load_emotion_model(p)
     X = sp.X["test"]
     np.testing.assert_array_equal(loaded.predict(X), model.predict(X))
-    np.testing.assert_array_equal(loaded.predict(X), loaded.test["pred"])
+    # the stored held-out predictions read each test subject relative to its own median
+    B = sp.baseline["test"] if loaded.baseline == "median" else None
+    np.testing.assert_array_equal(loaded.predict(X, baseline=B), loaded.test["pred"])
     assert loaded.feature_names == sp.feature_names
     art = read_artefact(p, "emoreact.model")
     assert art["confusion3"].sum() == sp.n("test") and "curve/val" in art
@@ -377,7 +379,8 @@ def test_hybrid_continues_from_the_de_winner():
     hy = train_emotion(sp, settings_from_config(cfg, "hybrid"), np.random.default_rng(3))
     n_de = int((hy.curve["phase"] == 0).sum())
     np.testing.assert_array_equal(hy.curve["train"][:n_de], de.curve["train"])
-    std = (sp.X["train"] - de.x_mean) / de.x_std
+    rel = sp.X["train"] - sp.baseline["train"] if de.baseline == "median" else sp.X["train"]
+    std = (rel - de.x_mean) / de.x_std
     start, _ = loss_and_grad(de.arch, de.weights.astype(np.float64), std, sp.y["train"],
                              settings_from_config(cfg).bp.loss)
     assert hy.curve["train"][n_de] == pytest.approx(start, rel=1e-5)

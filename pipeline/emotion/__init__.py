@@ -5,14 +5,17 @@ continuous level 1 (very sad) .. 3 (neutral) .. 5 (very happy), trained by Diffe
 
 from ._backprop import BPResult, BPSettings, glorot_init, run_backprop
 from ._data import (
+    BASELINES,
     FEATURES_SCHEMA,
     FeatureSplits,
     Standardiser,
     evaluate,
+    feature_baseline,
     level_class,
     load_features,
     round_level,
     splits_from_arrays,
+    subject_baselines,
 )
 from ._de import (
     DEResult,
@@ -47,6 +50,7 @@ from ._synthetic import teacher_features
 __all__ = [
     "ACTIVATIONS",
     "Architecture",
+    "BASELINES",
     "PassBuffers",
     "BPResult",
     "BPSettings",
@@ -62,6 +66,7 @@ __all__ = [
     "augment_T",
     "binomial_crossover",
     "evaluate",
+    "feature_baseline",
     "forward",
     "glorot_init",
     "initial_population",
@@ -78,6 +83,7 @@ __all__ = [
     "select_donors",
     "settings_from_config",
     "splits_from_arrays",
+    "subject_baselines",
     "teacher_features",
     "train_emotion",
 ]

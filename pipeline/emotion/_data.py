@@ -16,8 +16,11 @@ from ..errors import ArtefactError, InputError
 
 __all__ = [
     "FEATURES_SCHEMA",
+    "BASELINES",
     "FeatureSplits",
     "Standardiser",
+    "feature_baseline",
+    "subject_baselines",
     "load_features",
     "splits_from_arrays",
     "level_class",
@@ -27,6 +30,52 @@ __all__ = [
 
 FEATURES_SCHEMA = "emoreact.features"
 _NEEDED = ("features", "level", "subject", "split", "detected", "converged")
+
+#: Per-person neutral normalisation rules ("identity normalisation", ``[train] subject_baseline``):
+#: ``"none"`` feeds the raw features; ``"median"`` subtracts the person's median feature vector.
+BASELINES = ("none", "median")
+
+
+def feature_baseline(features: np.ndarray) -> np.ndarray:
+    """One person's baseline: the per-feature median over the rows with all features finite.
+
+    Label-free by construction: it needs only the person's faces, never their levels, so the same
+    rule serves training (all of a subject's detected, converged rows) and use (react: the tracked
+    face over a video's face frames). The median rather than the mean because a person's frames
+    are mostly near-neutral with excursions to either side: the median stays at the neutral face
+    while a run of smiles drags a mean towards happy.
+
+    Parameters
+    ----------
+    features : ndarray, shape (n, F)
+        Raw features of ONE person; rows with a non-finite entry (no face) are ignored.
+
+    Returns
+    -------
+    ndarray, shape (F,), float64
+        NaN everywhere when no row is finite.
+    """
+    X = np.asarray(features, dtype=np.float64)
+    if X.ndim == 1:
+        X = X[None, :]
+    ok = np.all(np.isfinite(X), axis=1)
+    if not ok.any():
+        return np.full(X.shape[1], np.nan)
+    return np.median(X[ok], axis=0)
+
+
+def subject_baselines(features: np.ndarray, subject: np.ndarray, usable: np.ndarray
+                      ) -> np.ndarray:
+    """Per-row baseline ``(n, F)``: each row's subject's :func:`feature_baseline` over that
+    subject's ``usable`` rows (NaN rows for a subject with none)."""
+    X = np.asarray(features, dtype=np.float64)
+    subject = np.asarray(subject).ravel()
+    usable = np.asarray(usable, dtype=bool).ravel()
+    out = np.full(X.shape, np.nan)
+    for s in np.unique(subject):
+        rows = subject == s
+        out[rows] = feature_baseline(X[rows & usable])
+    return out
 
 
 @dataclass
@@ -55,6 +104,11 @@ class FeatureSplits:
     X, y, subject, row : dict of str to ndarray
         Per split name (``"train"``, ``"val"``, ``"test"``): features ``(n, F)`` float32, levels
         ``(n,)`` float32, subject ids ``(n,)``, and row indices into the artefact ``(n,)``.
+    baseline : dict of str to ndarray
+        Per split, ``(n, F)`` float64: each row's person's median feature vector
+        (:func:`feature_baseline`) over ALL that person's detected and converged rows in the
+        artefact — whatever their split, and including rows whose level is unknown (the rule is
+        label-free, as at use time, where react takes every face frame of the tracked person).
     feature_names : list of str
     n_rows, n_dropped : int
         Rows in the artefact, rows not usable (not detected / not converged / unknown level).
@@ -70,6 +124,7 @@ class FeatureSplits:
     n_rows: int
     n_dropped: int
     source: str = "arrays"
+    baseline: dict | None = None
 
     def n(self, split: str) -> int:
         return int(self.y[split].shape[0])
@@ -123,18 +178,23 @@ def splits_from_arrays(features, level, subject, split, detected, converged, fea
     if out_of_range.any():
         raise InputError(f"{source}: {int(out_of_range.sum())} levels outside [1, 5]")
     sp = cols["split"].astype(np.int64)
-    Xs, ys, ss, rs = {}, {}, {}, {}
+    # the baseline's rows: every face of the person (level known or not) -- label-free
+    faces = cols["detected"].astype(bool) & cols["converged"].astype(bool) & \
+        np.all(np.isfinite(X), axis=1)
+    base = subject_baselines(X, cols["subject"], faces)
+    Xs, ys, ss, rs, bs = {}, {}, {}, {}, {}
     for code, name in enumerate(("train", "val", "test")):
         idx = np.flatnonzero(ok & (sp == code))
         Xs[name] = X[idx].astype(np.float32)
         ys[name] = lev[idx].astype(np.float32)
         ss[name] = cols["subject"][idx]
         rs[name] = idx
+        bs[name] = base[idx]
     if ys["train"].size == 0:
         raise InputError(f"{source}: the training split has no usable rows (detected, converged, "
                          f"level known) of {n}")
     return FeatureSplits(X=Xs, y=ys, subject=ss, row=rs, feature_names=names, n_rows=n,
-                         n_dropped=int(n - ok.sum()), source=source)
+                         n_dropped=int(n - ok.sum()), source=source, baseline=bs)
 
 
 def load_features(path: str | os.PathLike) -> FeatureSplits:

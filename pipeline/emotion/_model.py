@@ -18,7 +18,8 @@ import numpy as np
 from ..artefacts import read_artefact, write_artefact
 from ..errors import ArtefactError, ConfigError, InputError
 from ._backprop import BPSettings, run_backprop
-from ._data import FeatureSplits, Standardiser, evaluate
+from ._data import BASELINES, FeatureSplits, Standardiser, evaluate, feature_baseline, \
+    subject_baselines
 from ._de import DESettings, run_de
 from ._network import LEVEL_HALF, LEVEL_MID, Architecture, augment_T, forward
 
@@ -46,10 +47,14 @@ class TrainSettings:
     activation: str
     de: DESettings
     bp: BPSettings
+    baseline: str = "none"  # [train] subject_baseline: "none" or "median" (identity normalisation)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.baseline not in BASELINES:
+            raise ConfigError(f"[train] subject_baseline must be one of {', '.join(BASELINES)}, "
+                              f"got {self.baseline!r}")
 
 
 def settings_from_config(cfg: Mapping[str, Any], method: str | None = None) -> TrainSettings:
@@ -79,7 +84,8 @@ def settings_from_config(cfg: Mapping[str, Any], method: str | None = None) -> T
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"[train] config has a value of the wrong type ({exc})") from None
     return TrainSettings(method=method or cfg["method"], hidden=hidden,
-                         activation=cfg["activation"], de=de, bp=bp)
+                         activation=cfg["activation"], de=de, bp=bp,
+                         baseline=str(cfg.get("subject_baseline", "none")))
 
 
 @dataclass
@@ -92,7 +98,8 @@ class EmotionModel:
     weights : ndarray, shape (D,), float32
         Flat weights (layout in :mod:`._network`).
     x_mean, x_std : ndarray, shape (F,)
-        Training-split standardisation.
+        Training-split standardisation (of the baseline-relative features when ``baseline`` is
+        ``"median"``).
     feature_names : list of str, length F
     method : str
     metrics : dict
@@ -101,6 +108,11 @@ class EmotionModel:
         ``train``, ``val``, ``time_s`` and ``phase`` (0 DE generation, 1 backprop epoch) per step.
     test : dict of str to ndarray
         Held-out ``pred``, ``level``, ``subject``, ``row``.
+    baseline : str
+        Per-person neutral normalisation the network was trained with (``[train]
+        subject_baseline``, stored as the ``subject_baseline`` attribute of ``model.h5``):
+        ``"none"``, or ``"median"`` — every feature is taken relative to the median of that
+        person's features before the standardisation. :meth:`predict` applies it.
     """
 
     arch: Architecture
@@ -112,6 +124,7 @@ class EmotionModel:
     metrics: dict = field(default_factory=dict)
     curve: dict = field(default_factory=dict)
     test: dict = field(default_factory=dict)
+    baseline: str = "none"
 
     def check_layout(self, feature_names: Sequence[str]) -> None:
         """InputError unless ``feature_names`` is exactly the layout the model was trained on."""
@@ -129,9 +142,21 @@ class EmotionModel:
         names = list(self.feature_names)
         return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
 
-    def predict(self, features: np.ndarray, feature_names: Sequence[str] | None = None
-                ) -> np.ndarray:
+    def predict(self, features: np.ndarray, feature_names: Sequence[str] | None = None,
+                baseline: np.ndarray | None = None) -> np.ndarray:
         """Emotion levels in [1, 5].
+
+        With a ``"median"`` model (:attr:`baseline`) the network reads each face relative to its
+        person's neutral: ``features - baseline`` is standardised and fed forward. The person's
+        baseline is the per-feature median of their features (:func:`feature_baseline`):
+
+        * ``baseline=None``: computed from this batch — so pass ALL rows of ONE person (e.g. every
+          face frame of a video's tracked face) in one call; a batch mixing people, or a single
+          face, gets a wrong baseline (a lone face is its own median and reads as neutral);
+        * ``baseline`` given: ``(F,)`` — the caller's baseline of the person (e.g. react's median
+          over the first N face frames) — or ``(n, F)``, one per row (rows of several people).
+
+        A ``"none"`` model uses the raw features and refuses a ``baseline``.
 
         Parameters
         ----------
@@ -139,6 +164,8 @@ class EmotionModel:
             Raw (not standardised) features in the model's layout.
         feature_names : sequence of str, optional
             When given, checked against :attr:`feature_names` (:meth:`check_layout`).
+        baseline : ndarray, shape (F,) or (n, F), optional
+            The person's median features (see above); only for a ``"median"`` model.
 
         Returns
         -------
@@ -148,7 +175,8 @@ class EmotionModel:
         Raises
         ------
         InputError
-            Another feature layout (names or number of columns differ).
+            Another feature layout (names or number of columns differ); a ``baseline`` of the wrong
+            shape, non-finite where a face is, or given to a ``"none"`` model.
         """
         if feature_names is not None:
             self.check_layout(feature_names)
@@ -161,14 +189,51 @@ class EmotionModel:
                              f"({self._layout_hint()})")
         ok = np.all(np.isfinite(X), axis=1)
         out = np.full(X.shape[0], np.nan, dtype=np.float32)
+        if self.baseline == "none":
+            if baseline is not None:
+                raise InputError("this emotion model was trained without a subject baseline "
+                                 "(subject_baseline = \"none\"); pass baseline=None")
+        elif ok.any():
+            B = feature_baseline(X) if baseline is None else np.asarray(baseline, np.float64)
+            if B.ndim == 1:
+                B = B[None, :]
+            if B.shape not in ((1, X.shape[1]), X.shape):
+                raise InputError(f"baseline has shape {np.asarray(baseline).shape}, the emotion "
+                                 f"model expects ({X.shape[1]},) or {X.shape}")
+            B = np.broadcast_to(B, X.shape)
+            if not np.all(np.isfinite(B[ok])):
+                raise InputError("the subject baseline is NaN/inf for rows with a face")
+            X = X - B
         if ok.any():
-            Z = ((X[ok] - self.x_mean) / self.x_std).astype(np.float32)
-            out[ok] = forward(self.arch, self.weights, Z, clip=True)
+            out[ok] = self._forward(X[ok])
         return out
 
+    def _forward(self, X: np.ndarray) -> np.ndarray:
+        """Network levels of already baseline-relative features ``(n, F)`` (all finite)."""
+        Z = ((np.asarray(X, dtype=np.float64) - self.x_mean) / self.x_std).astype(np.float32)
+        return forward(self.arch, self.weights, Z, clip=True)
 
-def _split_arrays(std: Standardiser, splits: FeatureSplits, name: str):
-    return std(splits.X[name]), splits.y[name]
+
+def _split_baselines(splits: FeatureSplits) -> dict:
+    """Per split ``(n, F)`` per-row subject medians: the artefact's own (over every face of the
+    person, :func:`~._data.splits_from_arrays`), else over the person's rows in the splits."""
+    if splits.baseline is not None:
+        return splits.baseline
+    names = ("train", "val", "test")
+    X = np.concatenate([splits.X[k] for k in names])
+    subj = np.concatenate([np.asarray(splits.subject[k]) for k in names])
+    B = subject_baselines(X, subj, np.ones(X.shape[0], dtype=bool))
+    cut = np.cumsum([splits.n(k) for k in names])[:-1]
+    return dict(zip(names, np.split(B, cut)))
+
+
+def _relative(splits: FeatureSplits, rule: str) -> dict:
+    """Per split, the features the network sees before standardisation (see ``baseline``)."""
+    if rule == "none":
+        return {k: splits.X[k] for k in ("train", "val", "test")}
+    B = _split_baselines(splits)
+    # float64, as in EmotionModel.predict: stored test predictions equal predict(X, baseline=B)
+    return {k: splits.X[k].astype(np.float64) - B[k] for k in ("train", "val", "test")}
 
 
 def train_emotion(splits: FeatureSplits, settings: TrainSettings, rng: np.random.Generator,
@@ -196,10 +261,14 @@ def train_emotion(splits: FeatureSplits, settings: TrainSettings, rng: np.random
     if s.method in ("backprop", "hybrid") and arch.activation == "threshold":
         raise ConfigError(f"--method {s.method} needs a differentiable activation (tanh or "
                           f"sigmoid); 'threshold' can only be trained by DE")
-    std = Standardiser.fit(splits.X["train"])
-    Xtr, ytr = _split_arrays(std, splits, "train")
+    # Identity normalisation ([train] subject_baseline): with "median" every face is read relative
+    # to its person's median face, removing the per-person offset of the geometric features
+    # (mouth width, brow height, ...) that identity adds as much as expression does.
+    rel = _relative(splits, s.baseline)
+    std = Standardiser.fit(rel["train"])
+    Xtr, ytr = std(rel["train"]), splits.y["train"]
     has_val = splits.n("val") > 0
-    Xva, yva = _split_arrays(std, splits, "val")
+    Xva, yva = std(rel["val"]), splits.y["val"]
     t0 = time.perf_counter()
     curves: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
     info: dict[str, Any] = {}
@@ -229,11 +298,11 @@ def train_emotion(splits: FeatureSplits, settings: TrainSettings, rng: np.random
     }
     model = EmotionModel(arch=arch, weights=np.asarray(w, dtype=np.float32), x_mean=std.mean,
                          x_std=std.std, feature_names=list(splits.feature_names),
-                         method=s.method, curve=curve)
+                         method=s.method, curve=curve, baseline=s.baseline)
     metrics: dict[str, Any] = {"info": info}
     for name in ("train", "val", "test"):
         if splits.n(name):
-            pred = model.predict(splits.X[name])
+            pred = model._forward(rel[name])
             metrics[name] = evaluate(pred, splits.y[name], splits.subject[name])
             if name == "test":
                 model.test = {"pred": pred, "level": splits.y[name],
@@ -251,7 +320,8 @@ def save_emotion_model(path: str | os.PathLike, model: EmotionModel, *, config: 
     Arrays: ``layers/<k>`` ``(n_out, n_in + 1)`` float32 (last column bias), ``x_mean``/``x_std``
     ``(F,)``, ``curve/{train,val,time_s,phase}``, ``test/{pred,level,subject,row}``,
     ``confusion3`` (3, 3). Root attributes: ``feature_names``, ``architecture``, ``method``,
-    ``metrics``, ``level_map`` (``[3, 2]``: level = 3 + 2 z).
+    ``metrics``, ``level_map`` (``[3, 2]``: level = 3 + 2 z), ``subject_baseline`` (``"none"`` or
+    ``"median"``: the per-person normalisation :meth:`EmotionModel.predict` applies).
     """
     arrays: dict[str, Any] = {f"layers/{k}": m.astype(np.float32)
                               for k, m in enumerate(model.arch.unpack(model.weights))}
@@ -268,7 +338,7 @@ def save_emotion_model(path: str | os.PathLike, model: EmotionModel, *, config: 
         path, MODEL_SCHEMA, arrays,
         attrs={"feature_names": list(model.feature_names), "architecture": model.arch.to_dict(),
                "method": model.method, "metrics": model.metrics,
-               "level_map": [LEVEL_MID, LEVEL_HALF]},
+               "level_map": [LEVEL_MID, LEVEL_HALF], "subject_baseline": model.baseline},
         # A run whose test split has no usable rows stores no test arrays (nor their units).
         units={k: u for k, u in (("test/pred", "level 1..5"), ("test/level", "level 1..5"),
                                  ("curve/time_s", "s")) if k in arrays},
@@ -295,10 +365,15 @@ def load_emotion_model(path: str | os.PathLike) -> EmotionModel:
         names = [names] if isinstance(names, str) else [str(s) for s in names]
         mats = [art[f"layers/{k}"] for k in range(len(arch.blocks))]
         level_map = [float(v) for v in art.attrs.get("level_map", [LEVEL_MID, LEVEL_HALF])]
+        # models written before identity normalisation existed used the raw features
+        rule = str(art.attrs.get("subject_baseline", "none"))
     except (KeyError, TypeError, ConfigError) as exc:
         raise ArtefactError(f"{path}: damaged emotion model ({exc})") from None
     if level_map != [LEVEL_MID, LEVEL_HALF]:
         raise ArtefactError(f"{path}: level map {level_map} is not the supported {[3.0, 2.0]}")
+    if rule not in BASELINES:
+        raise ArtefactError(f"{path}: subject_baseline {rule!r} is not one of "
+                            f"{', '.join(BASELINES)}")
     if len(names) != arch.n_inputs:
         raise ArtefactError(f"{path}: {len(names)} feature names for {arch.n_inputs} inputs")
     for m, (_, _, o, i) in zip(mats, arch.blocks):
@@ -310,4 +385,4 @@ def load_emotion_model(path: str | os.PathLike) -> EmotionModel:
     return EmotionModel(arch=arch, weights=np.concatenate([m.ravel() for m in mats]).astype(
         np.float32), x_mean=art["x_mean"], x_std=art["x_std"], feature_names=names,
         method=str(art.attrs.get("method", "")), metrics=art.attrs.get("metrics", {}),
-        curve=curve, test=test)
+        curve=curve, test=test, baseline=rule)

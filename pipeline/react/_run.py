@@ -5,6 +5,10 @@ track or the track's fit quality drops (inside :class:`emoreact.pipeline.aam.AAM
 fit in tracking mode, the geometric features of the fitted shape and the network's level. The
 features and the level of a frame depend on that frame's landmarks only, so they are computed for
 all frames in one vectorised call after the loop — the same numbers as frame by frame, cheaper.
+A network trained with identity normalisation (``subject_baseline = "median"``) reads every frame
+relative to the tracked person's neutral: the median of their features over the video's face
+frames (react is an offline batch stage), or over the first ``baseline_frames`` face frames only
+(the causal variant a live robot could run: nothing after frame N shapes the baseline).
 
 HOAP-3 (:func:`plan_hoap3`): every scheduled gesture is the library's trajectory for exactly the
 smoothed level at its start (rebuilt from the stored via points and re-verified by RNEA, retimed
@@ -57,6 +61,11 @@ class Perception:
         The network's level, 1..5; NaN where no face.
     seconds : float
         Wall time of the loop (decoding, detection, fitting) plus features and network.
+    baseline : ndarray, shape (F,) float64, or None
+        The person's median features the network's level is relative to (a ``"median"`` model);
+        None for a ``"none"`` model.
+    baseline_rows : int
+        Face frames the baseline is the median of (0 without one).
     """
 
     time: np.ndarray
@@ -71,6 +80,8 @@ class Perception:
     feature_names: list[str]
     raw_level: np.ndarray
     seconds: float
+    baseline: np.ndarray | None = None
+    baseline_rows: int = 0
 
     @property
     def n_frames(self) -> int:
@@ -87,8 +98,8 @@ def landmark_boxes(landmarks: np.ndarray) -> np.ndarray:
 
 
 def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: float,
-             features_fn: Callable, on_frame: Callable[[int], None] | None = None
-             ) -> Perception:
+             features_fn: Callable, on_frame: Callable[[int], None] | None = None,
+             baseline_frames: int = 0) -> Perception:
     """Read the face and its emotion level in every frame.
 
     Parameters
@@ -98,7 +109,8 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
     tracker : AAMTracker
         ``update(gray) -> FitResult | None``, ``reset()``, ``detections`` (count).
     emotion_model : EmotionModel
-        ``predict(features, feature_names) -> (n,)`` levels.
+        ``predict(features, feature_names, baseline=None) -> (n,)`` levels, and ``baseline``
+        (``"none"`` or ``"median"``, the rule it was trained with; absent = ``"none"``).
     lost_residual : float
         A fit whose residual exceeds this is "no face" (the track is dropped and the next frame
         re-detects).
@@ -106,6 +118,9 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
         ``shape_features(landmarks (n, 68, 2)) -> (features (n, F), names)``.
     on_frame : callable, optional
         Called with the frame index after each frame (progress).
+    baseline_frames : int
+        For a ``"median"`` model: 0 = the person's baseline is the median over all the video's
+        face frames; N > 0 = over the first N face frames only (causal). Ignored otherwise.
 
     Returns
     -------
@@ -157,15 +172,29 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
     feats, names = features_fn(landmarks)
     feats = np.asarray(feats, dtype=np.float32)
     level = np.full(n, np.nan, dtype=np.float32)
-    level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names)),
-                                dtype=np.float32)
+    base, base_rows = None, 0
+    if getattr(emotion_model, "baseline", "none") == "median":
+        from ..emotion import feature_baseline
+
+        # one tracked person per video: their neutral is the median of their face frames
+        face_rows = feats[found_a]
+        face_rows = face_rows[np.all(np.isfinite(face_rows), axis=1)]
+        if baseline_frames > 0:
+            face_rows = face_rows[:baseline_frames]
+        base, base_rows = feature_baseline(face_rows), int(face_rows.shape[0])
+        level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names),
+                                                          baseline=base), dtype=np.float32)
+    else:
+        level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names)),
+                                    dtype=np.float32)
     seconds = time.perf_counter() - t0
     return Perception(time=np.asarray(times, dtype=np.float64), landmarks=landmarks,
                       box=landmark_boxes(landmarks), residual=np.asarray(res, dtype=np.float32),
                       converged=np.asarray(conv, dtype=bool), face_found=found_a,
                       detected=np.asarray(det, dtype=bool),
                       iterations=np.asarray(iters, dtype=np.int32), features=feats,
-                      feature_names=list(names), raw_level=level, seconds=seconds)
+                      feature_names=list(names), raw_level=level, seconds=seconds,
+                      baseline=base, baseline_rows=base_rows)
 
 
 # ------------------------------------------------------------------------------------- HOAP-3
