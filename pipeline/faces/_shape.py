@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from .._similarity import align_similarity, apply_similarity
 
 __all__ = [
     "N_POINTS",
@@ -69,7 +70,7 @@ def _to_face_frame(shape: np.ndarray) -> np.ndarray:
 
 
 def align_to(shapes: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Similarity-align each shape to ``target`` by least squares (orthogonal Procrustes).
+    """Similarity-align each shape to ``target`` by least squares (no reflection).
 
     Parameters
     ----------
@@ -81,18 +82,9 @@ def align_to(shapes: np.ndarray, target: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (n, P, 2)
     """
-    out = np.empty_like(shapes, dtype=float)
-    for i, x in enumerate(shapes):
-        xc = x - x.mean(axis=0)
-        u, s, vt = np.linalg.svd(xc.T @ target)
-        r = u @ vt
-        if np.linalg.det(r) < 0:  # a reflection is never a valid pose
-            u[:, -1] *= -1
-            s[-1] *= -1
-            r = u @ vt
-        scale = s.sum() / (xc ** 2).sum()
-        out[i] = scale * xc @ r
-    return out
+    shapes = np.asarray(shapes, dtype=float)
+    A, t = align_similarity(shapes, np.broadcast_to(target, shapes.shape))
+    return apply_similarity(A, t, shapes)
 
 
 def procrustes_align(shapes: np.ndarray, iterations: int = 20, tol: float = 1e-10
