@@ -122,6 +122,17 @@ def test_donors_are_distinct_and_np3_rule():
         assert np.all((r1 != i) & (r2 != i) & (r3 != i) & (r1 != r2) & (r1 != r3) & (r2 != r3))
     r1, r2, r3 = select_donors(3, rng)
     assert np.all((r1 != np.arange(3)) & (r2 != np.arange(3)) & (r1 != r2))
+    # a block of generations (run_de draws 32 at once): same rules on every row, and its first
+    # row is what a single call from the same state draws
+    for P in (3, 4, 50):
+        one = select_donors(P, np.random.default_rng(5))
+        r1, r2, r3 = select_donors(P, np.random.default_rng(5), 7)
+        assert r1.shape == r2.shape == r3.shape == (7, P)
+        i = np.arange(P)
+        assert np.all((r1 != i) & (r2 != i) & (r1 != r2))
+        if P >= 4:
+            assert np.all((r3 != i) & (r1 != r3) & (r2 != r3))
+            assert all(np.array_equal(a, b[0]) for a, b in zip(one, (r1, r2, r3)))
     with pytest.raises(ConfigError, match=">= 3"):
         DESettings(population=2)
 

@@ -12,11 +12,12 @@ from the target: with ``NP = 3`` the difference pair ``r1, r2`` is the two other
 order and the base ``r3`` is drawn from all three with replacement (it may be the target itself).
 Sweeps mark that cell.
 
-Random stream, per generation: F (with dithering), then the donors (:func:`select_donors`, one
-``integers`` call), then the crossover (:func:`binomial_crossover`: raw 64-bit outputs of the bit
-generator split into 16-bit numbers, then ``integers`` for j_rand). The distributions are the
-textbook ones; the draws were re-laid for speed (a key matrix per generation, and ``rng.bytes`` for
-the crossover, before), so a seed gives other, equally valid, runs than with the first version.
+Random stream, per generation: F (with dithering); every 32nd generation (``DONOR_BLOCK``) the
+donors of the next 32 (:func:`select_donors`, one ``integers`` call); then the crossover
+(:func:`binomial_crossover`: raw 64-bit outputs of the bit generator split into 16-bit numbers,
+then ``integers`` for j_rand). The distributions are the textbook ones; the draws were re-laid for
+speed (a key matrix per generation, and ``rng.bytes`` for the crossover, before), so a seed gives
+other, equally valid, runs than with the first version.
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ import numpy as np
 
 from ..errors import ConfigError
 from ._network import Architecture, PassBuffers, population_forward, population_loss
+
+#: Generations whose donors :func:`run_de` draws in one :func:`select_donors` call: the ~20 small
+#: vector operations cost as much for 32 generations as for one.
+DONOR_BLOCK = 32
 
 __all__ = ["DESettings", "DEResult", "binomial_crossover", "initial_population", "run_de",
            "select_donors"]
@@ -152,17 +157,20 @@ def initial_population(arch: Architecture, settings: DESettings,
     return ((2.0 * u - 1.0) * half).astype(np.float32)
 
 
-def select_donors(P: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Indices ``r1, r2, r3`` (each ``(P,)``) for DE/rand/1, mutually distinct and distinct from
-    the target when ``P >= 4``; the ``P == 3`` rule is in the module docstring."""
+def select_donors(P: int, rng: np.random.Generator, generations: int | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices ``r1, r2, r3`` (each ``(P,)``, or ``(generations, P)`` for a block of generations)
+    for DE/rand/1, mutually distinct and distinct from the target when ``P >= 4``; the ``P == 3``
+    rule is in the module docstring."""
+    shape = (P,) if generations is None else (int(generations), P)
+    i = np.arange(P)  # the targets; broadcasts over a leading generation axis
     if P >= 4:
         # Sequential sampling without replacement in one draw: r1 uniform over the P-1 members
         # other than the target i, r2 over the P-2 left, r3 over the P-3 left; a draw in [0, P-k)
         # becomes a member index by stepping over the k excluded indices in increasing order.
         # Uniform over ordered triples; ~20 small vector operations, no (P, P) key matrix.
-        i = np.arange(P)
-        u = rng.integers(0, np.array([P - 1, P - 2, P - 3]), size=(P, 3))
-        r1, r2, r3 = u[:, 0], u[:, 1], u[:, 2]
+        u = rng.integers(0, np.array([P - 1, P - 2, P - 3]), size=(*shape, 3))
+        r1, r2, r3 = np.moveaxis(u, -1, 0).copy()  # contiguous index rows for take()
         r1 += r1 >= i
         lo, hi = np.minimum(i, r1), np.maximum(i, r1)
         r2 += r2 >= lo
@@ -172,11 +180,10 @@ def select_donors(P: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndar
         r3 += r3 >= lo + hi + r2 - s0 - s2  # the middle one of {i, r1, r2}
         r3 += r3 >= s2
         return r1, r2, r3
-    i = np.arange(P)
-    flip = rng.random(P) < 0.5
+    flip = rng.random(shape) < 0.5
     r1 = (i + np.where(flip, 1, 2)) % P
     r2 = (i + np.where(flip, 2, 1)) % P
-    r3 = rng.integers(0, P, size=P)
+    r3 = rng.integers(0, P, size=shape)
     return r1, r2, r3
 
 
@@ -286,7 +293,10 @@ def run_de(arch: Architecture, X1T: np.ndarray, y: np.ndarray, settings: DESetti
     g = 0
     for g in range(1, s.generations + 1):
         F = float(s.F) if s.dither is None else float(rng.uniform(*s.dither))
-        r1, r2, r3 = select_donors(P, rng)
+        k = (g - 1) % DONOR_BLOCK
+        if k == 0:  # donors for the next DONOR_BLOCK generations in one go
+            R1, R2, R3 = select_donors(P, rng, min(DONOR_BLOCK, s.generations - g + 1))
+        r1, r2, r3 = R1[k], R2[k], R3[k]
         # Equ. 15 into preallocated buffers: u = x_r3 + F (x_r1 - x_r2). mode="clip" (the indices
         # are in range anyway) lets take() write straight into `out`; the default "raise" copies
         # through a temporary, 5x slower.
