@@ -33,6 +33,13 @@ def _figures(out: Path, here: Path, names: list[str]) -> str:
     return "\n".join(f"![{p.stem}]({_rel(p, here)})" for p in found)
 
 
+_TITLES = {
+    "table1": "Table 1 — backpropagation: layers × learning rate η (seed 000)",
+    "table2": "Table 2 — neural evolution (DE): population × generations (seed 000)",
+    "compare": "DE, backprop and hybrid at defaults and at equal wall-clock time",
+}
+
+
 def _include_md(folder: Path, here: Path, order: list[str] | None = None) -> str:
     """Markdown tables a stage wrote, in ``order`` first, then the rest by name; heading levels
     are pushed down so they sit under this report's section, figure links made relative."""
@@ -45,7 +52,7 @@ def _include_md(folder: Path, here: Path, order: list[str] | None = None) -> str
     parts = []
     for md in files:
         text = md.read_text(encoding="utf-8").strip()
-        lines = []
+        lines = [] if text.startswith("#") else [f"### {_TITLES.get(md.stem, md.stem)}", ""]
         for line in text.splitlines():
             if line.startswith("#"):
                 line = "### " + line.lstrip("#").strip()
@@ -168,6 +175,7 @@ def _section_train(out: Path, here: Path) -> str:
     text.append("\n".join(rows) if any_model else _missing("model.h5", "emoreact train"))
     text.append("")
     text.append(_SEED_TABLE_NOTE)
+    text.append("")
     sweeps = _include_md(out / "train_sweep", here, ["table1", "table2", "compare"])
     text.append(sweeps or _missing("train_sweep/", "emoreact train --sweep table1|table2"))
     return "\n".join(text)
