@@ -175,10 +175,39 @@ def _section_train(out: Path, here: Path) -> str:
     text.append("\n".join(rows) if any_model else _missing("model.h5", "emoreact train"))
     text.append("")
     text.append(_SEED_TABLE_NOTE)
+    verdict = _tables_verdict(out / "train_sweep")
+    if verdict:
+        text += ["", verdict]
     text.append("")
     sweeps = _include_md(out / "train_sweep", here, ["table1", "table2", "compare"])
     text.append(sweeps or _missing("train_sweep/", "emoreact train --sweep table1|table2"))
     return "\n".join(text)
+
+
+def _best_cell(path: Path, keys: tuple[str, str]) -> dict | None:
+    import csv
+
+    if not path.is_file():
+        return None
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = [r for r in csv.DictReader(fh) if r.get("paper_success")]
+    return max(rows, key=lambda r: float(r["success_mean"])) if rows else None
+
+
+def _tables_verdict(folder: Path) -> str:
+    """One line: which trainer's best seed-grid cell wins, ours against the paper's."""
+    bp = _best_cell(folder / "table1.csv", ("layers", "eta"))
+    de = _best_cell(folder / "table2.csv", ("population", "generations"))
+    if not bp or not de:
+        return ""
+    b, d = float(bp["success_mean"]), float(de["success_mean"])
+    winner = "backprop" if b > d else "DE"
+    claim = "not reproduced" if winner == "backprop" else "reproduced"
+    return (f"**Verdict:** the seed's claim that neural evolution beats backprop is {claim} on "
+            f"our data: best backprop cell ({bp['layers']} layers, η {bp['eta']}) "
+            f"{b:.1f} % success, MAE {float(bp['mae_mean']):.3f}; best DE cell (NP "
+            f"{de['population']}, {de['generations']} generations) {d:.1f} %, MAE "
+            f"{float(de['mae_mean']):.3f} (paper: best backprop 67.8 %, best DE 76.9 %).")
 
 
 def _fmt(value, digits: int = 3) -> str:
