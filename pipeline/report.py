@@ -184,7 +184,7 @@ def _section_train(out: Path, here: Path) -> str:
     return "\n".join(text)
 
 
-def _best_cell(path: Path, keys: tuple[str, str]) -> dict | None:
+def _best_cell(path: Path) -> dict | None:
     import csv
 
     if not path.is_file():
@@ -196,8 +196,8 @@ def _best_cell(path: Path, keys: tuple[str, str]) -> dict | None:
 
 def _tables_verdict(folder: Path) -> str:
     """One line: which trainer's best seed-grid cell wins, ours against the paper's."""
-    bp = _best_cell(folder / "table1.csv", ("layers", "eta"))
-    de = _best_cell(folder / "table2.csv", ("population", "generations"))
+    bp = _best_cell(folder / "table1.csv")
+    de = _best_cell(folder / "table2.csv")
     if not bp or not de:
         return ""
     b, d = float(bp["success_mean"]), float(de["success_mean"])
