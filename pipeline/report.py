@@ -242,8 +242,8 @@ def _section_trajectory(out: Path, here: Path) -> str:
                                "limits/torque_peak"])
     levels, kind = art["levels"], art["kind"]
     names = list(art["joint_names"])
-    rows = ["| level | gesture | duration s | verdict | tightest peak-torque margin (joint, share "
-            "of its rating) | RMS-torque margin, least | velocity margin rad/s | "
+    rows = ["| level | gesture | duration s | verdict | tightest peak-torque margin (joint, % of "
+            "its rating unused) | RMS-torque margin, least | velocity margin rad/s | "
             "position margin ° |",
             "|---|---|---|---|---|---|---|---|"]
     for i, lv in enumerate(levels):
