@@ -73,11 +73,15 @@ def _truth_beside(video: Path, n: int) -> np.ndarray | None:
               help="With a model trained with subject_baseline = median: the person's neutral is "
                    "the median over the first N face frames (causal) instead of all of them "
                    "(0; [react] baseline_frames).")
+@click.option("--max-novelty", type=float, default=None, metavar="Z",
+              help="Do not act on a face frame whose network input has a feature more than Z "
+                   "training sd out ([react] max_novelty; 0 = no gating).")
 @click.option("--no-video", is_flag=True, help="Skip annotated.mp4.")
 @click.option("--force", is_flag=True, help="Redo even if reaction.h5 is up to date.")
 @click.pass_obj
 def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path, smoothing,
-          folder_fps, max_frames, neutral_band, baseline_frames, no_video, force) -> None:
+          folder_fps, max_frames, neutral_band, baseline_frames, max_novelty, no_video,
+          force) -> None:
     """React to VIDEO (any video OpenCV decodes, or a folder of frames).
 
     \b
@@ -89,12 +93,16 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
                                      "max_frames": max_frames,
                                      "neutral_band": list(neutral_band) if neutral_band else None,
                                      "baseline_frames": baseline_frames,
+                                     "max_novelty": max_novelty,
                                      "annotate": False if no_video else None})
     if int(cfg["max_frames"]) < 0:
         raise ConfigError(f"--max-frames must be >= 0, got {cfg['max_frames']}")
     if int(cfg["baseline_frames"]) < 0:
         raise ConfigError(f"[react] baseline_frames / --baseline-frames must be >= 0, got "
                           f"{cfg['baseline_frames']}")
+    mx = float(cfg.get("max_novelty", 0.0))
+    if not (math.isfinite(mx) and mx >= 0):
+        raise ConfigError(f"[react] max_novelty / --max-novelty must be >= 0 (0 = off), got {mx}")
     nb = list(cfg["neutral_band"])
     if nb and not (len(nb) == 2 and 1.0 <= float(nb[0]) <= float(nb[1]) <= 5.0):
         raise ConfigError(f"[react] neutral_band / --neutral-band must be [low, high] with "
@@ -135,14 +143,15 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     frames = ctx.progress(R.iter_frames(info.path, float(cfg["folder_fps"]), limit),
                           total=n_expected, desc=f"react {stem}", unit="frame")
     per = R.perceive(frames, tracker, net, lost_residual=lost, features_fn=A.shape_features,
-                     baseline_frames=int(cfg["baseline_frames"]))
+                     baseline_frames=int(cfg["baseline_frames"]), max_novelty=mx)
     fps = info.fps
     n = per.n_frames
     t_plan = time.perf_counter()
-    smoothed = R.smooth_level(per.raw_level, fps, cfg)
+    # untrusted readings (inputs out of the training range) are "no reading" for the level
+    smoothed = R.smooth_level(per.gated_level, fps, cfg)
     law, cache, tcfg = R.gesture_law(library, robot, cfg["neutral_band"] or None)
     band = tuple(float(b) for b in tcfg["neutral_band"])
-    sched = R.schedule_reactions(smoothed, per.face_found, fps, law)
+    sched = R.schedule_reactions(smoothed, per.face_found, fps, law, trusted=per.trusted)
     hoap = R.plan_hoap3(sched, cache, library, robot)
     xin = R.imitate_face(per.landmarks, per.face_found, smoothed, fk,
                          band=band,
@@ -181,6 +190,8 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     found = int(per.face_found.sum())
     kinds = [g.kind for g in sched.gestures]
     msg = (f"wrote {folder}/: {n} frames, face in {found} ({100.0 * found / n:.0f} %), "
+           f"trusted {100.0 * per.trusted_fraction:.0f} % of them"
+           f"{'' if mx > 0 else ' (no gating)'}, "
            f"perception {n / per.seconds:.0f} frames/s; {kinds.count('sad')} sad and "
            f"{kinds.count('happy')} happy gesture(s), "
            f"{'all verified' if hoap.ok.all() else f'{int((~hoap.ok).sum())} failing verification'}"

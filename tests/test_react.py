@@ -383,8 +383,23 @@ def test_cli_react_end_to_end(tiny_models):
         np.testing.assert_allclose([art.attrs["baseline"][k] for k in FEATURE_NAMES],
                                    feature_baseline(art["features"][found]), rtol=1e-5)
     assert art.attrs["xinren_G_S"] > 0 and 0 <= art.attrs["xinren_G_D"] <= 100
+    # out-of-range gating: the stored novelty is max |z| of the network's own standardised inputs
+    found = art["face_found"]
+    net = load_emotion_model(tiny_models / "model.h5")
+    base = (None if art.attrs["subject_baseline"] == "none" else
+            np.array([art.attrs["baseline"][k] for k in FEATURE_NAMES]))
+    z = net.standardised(art["features"][found], FEATURE_NAMES, baseline=base)
+    assert art["novelty"].dtype == np.float32 and art["trusted"].shape == (n,)
+    np.testing.assert_allclose(art["novelty"][found], np.abs(z).max(axis=1), rtol=1e-5)
+    assert art.attrs["max_novelty"] > 0
+    np.testing.assert_array_equal(art["trusted"],
+                                  found & (art["novelty"] <= art.attrs["max_novelty"]))
+    assert art.attrs["trusted_fraction"] == pytest.approx(art["trusted"].sum() / found.sum())
+    assert art.attrs["trusted_fraction"] > 0.9  # synthetic faces are in the training range
+    assert "trusted" in out
     rows = list(csv.reader((folder / "frames.csv").open()))
     assert len(rows) == n + 1 and "servo7" in rows[0] and "smoothed_level" in rows[0]
+    assert "novelty" in rows[0] and "trusted" in rows[0]
     assert (folder / "level.png").read_bytes()[:4] == b"\x89PNG"
     video = list(iter_frames(folder / "annotated.mp4"))
     assert len(video) == n and video[0].image.shape[0] >= 480
@@ -488,3 +503,109 @@ def test_cli_rejects_a_bad_neutral_band(tmp_path):
     _write_video(clip, 3)
     _one_line_error(_run(["--out", str(tmp_path), "react", str(clip), "--neutral-band", "3.5",
                           "2.5"]), "neutral_band")
+
+
+# ------------------------------------------------------------------- out-of-range gating
+
+
+def _toy_model(baseline: str = "none"):
+    """A 3-input network whose level is 3 + 2 tanh(z_0): feature 0 alone drives the level."""
+    from emoreact.pipeline.emotion import EmotionModel
+    from emoreact.pipeline.emotion._network import Architecture
+
+    arch = Architecture(n_inputs=3, hidden=(1,), activation="tanh")
+    w = np.zeros(arch.n_weights, dtype=np.float32)
+    hid, out = arch.unpack(w)
+    hid[0, 0] = 1.0
+    out[0, 0] = 1.0
+    return EmotionModel(arch=arch, weights=w, x_mean=np.array([0.0, 1.0, -2.0]),
+                        x_std=np.array([1.0, 2.0, 0.5]), feature_names=["f0", "f1", "f2"],
+                        baseline=baseline)
+
+
+class _StillTracker:
+    """Always 'fits' the same face; the per-frame features come from ``features_fn``."""
+
+    detections = 0
+
+    def update(self, gray):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(landmarks=np.zeros((68, 2), np.float32), residual=0.1,
+                               converged=True, iterations=3)
+
+    def reset(self):
+        pass
+
+
+def _perceive_toy(feats, max_novelty):
+    from emoreact.pipeline.react import Frame, perceive
+
+    model = _toy_model()
+    frames = [Frame(i, i / FPS, np.zeros((8, 8, 3), np.uint8)) for i in range(feats.shape[0])]
+    return perceive(frames, _StillTracker(), model, lost_residual=0.9,
+                    features_fn=lambda lm: (feats, ["f0", "f1", "f2"]),
+                    max_novelty=max_novelty)
+
+
+def test_standardised_is_what_predict_feeds_forward():
+    from emoreact.pipeline.emotion._network import forward
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(0, 1, (20, 3))
+    X[4, 1] = np.nan
+    for rule, base in (("none", None), ("median", np.array([0.5, -1.0, 2.0]))):
+        m = _toy_model(rule)
+        Z = m.standardised(X, ["f0", "f1", "f2"], baseline=base)
+        rel = X - (0 if base is None else base)
+        np.testing.assert_allclose(Z[~np.isnan(X).any(1)],
+                                   ((rel - m.x_mean) / m.x_std)[~np.isnan(X).any(1)])
+        assert np.isnan(Z[4]).all()
+        ok = np.isfinite(Z).all(1)
+        np.testing.assert_array_equal(m.predict(X, baseline=base)[ok],
+                                      forward(m.arch, m.weights, Z[ok].astype(np.float32)))
+    with pytest.raises(InputError):
+        _toy_model().standardised(X, ["f0", "f2", "f1"])
+
+
+def test_out_of_range_frames_are_untrusted_and_start_no_gesture():
+    rng = np.random.default_rng(5)
+    n = 150
+    # in range: z within ~0.3 sd of the training mean (level ~3, neutral)
+    feats = np.array([0.0, 1.0, -2.0]) + rng.normal(0, 0.05, (n, 3)) * [1.0, 2.0, 0.5]
+    feats[60:80, 0] = 50.0  # one feature 50 training sd out: the network saturates at level 5
+    gated = _perceive_toy(feats, 4.0)
+    assert gated.novelty.dtype == np.float32
+    np.testing.assert_allclose(gated.novelty[60:80], 50.0, rtol=1e-5)
+    assert gated.novelty[:60].max() < 1.0
+    assert not gated.trusted[60:80].any() and gated.trusted[:60].all() and gated.trusted[80:].all()
+    assert gated.face_found.all()  # the face is there: only its reading is untrusted
+    assert (gated.raw_level[60:80] > 4.9).all()  # the network's extrapolation is kept on record
+    assert gated.trusted_fraction == pytest.approx(130 / 150)
+    sm = smooth_level(gated.gated_level, FPS, {"smoothing": "kalman"})
+    assert np.abs(sm - 3.0).max() < 0.3  # held through the untrusted stretch
+    s = schedule_reactions(sm, gated.face_found, FPS, seed_law, trusted=gated.trusted)
+    assert s.gestures == [] and not s.hold.any()
+    # gating off: the same frames are trusted and the extrapolated level starts a happy gesture
+    off = _perceive_toy(feats, 0.0)
+    assert off.trusted.all()
+    np.testing.assert_array_equal(off.novelty, gated.novelty)
+    sm = smooth_level(off.gated_level, FPS, {"smoothing": "kalman"})
+    s = schedule_reactions(sm, off.face_found, FPS, seed_law, trusted=off.trusted)
+    assert s.gestures and s.gestures[0].kind == "happy" and 60 <= s.gestures[0].start < 80
+
+
+def test_untrusted_frames_play_a_gesture_on_but_never_start_one():
+    n = 400
+    lv = np.full(n, 1.0)
+    trusted = np.ones(n, bool)
+    trusted[:10] = False
+    trusted[100:400] = False
+    s = schedule_reactions(lv, np.ones(n, bool), FPS, seed_law, trusted=trusted)
+    assert len(s.gestures) == 1  # started on the first trusted frame, not again after its end
+    g = s.gestures[0]
+    assert g.start == 10 and g.stop == 10 + 200 and g.completed
+    assert not s.hold.any()  # the face is there: the clock runs on untrusted frames
+    assert (s.gesture[g.stop:] == -1).all()
+    with pytest.raises(InputError, match="trusted"):
+        schedule_reactions(lv, np.ones(n, bool), FPS, seed_law, trusted=trusted[:5])

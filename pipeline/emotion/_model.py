@@ -178,6 +178,39 @@ class EmotionModel:
             Another feature layout (names or number of columns differ); a ``baseline`` of the wrong
             shape, non-finite where a face is, or given to a ``"none"`` model.
         """
+        X, ok = self._relative_rows(features, feature_names, baseline)
+        out = np.full(X.shape[0], np.nan, dtype=np.float32)
+        if ok.any():
+            out[ok] = self._forward(X[ok])
+        return out
+
+    def standardised(self, features: np.ndarray, feature_names: Sequence[str] | None = None,
+                     baseline: np.ndarray | None = None) -> np.ndarray:
+        """The network's inputs ``z = (features_rel - x_mean) / x_std``, exactly as :meth:`predict`
+        feeds them forward (same baseline rule, same checks).
+
+        ``|z|`` counts training-split standard deviations: a face whose ``|z_i|`` is far above
+        what the training rows reach lies outside the range the network was fitted on, where its
+        level is an extrapolation (react gates such readings, ``[react] max_novelty``).
+
+        Parameters
+        ----------
+        features, feature_names, baseline
+            As for :meth:`predict`.
+
+        Returns
+        -------
+        ndarray, shape (n, F), float64
+            NaN rows where a feature is non-finite (e.g. frames with no face).
+        """
+        X, ok = self._relative_rows(features, feature_names, baseline)
+        Z = np.full(X.shape, np.nan)
+        Z[ok] = (X[ok] - self.x_mean) / self.x_std
+        return Z
+
+    def _relative_rows(self, features, feature_names, baseline) -> tuple[np.ndarray, np.ndarray]:
+        """``(X, ok)``: the features relative to the person's baseline (a ``"median"`` model) or
+        as given (``"none"``), float64 ``(n, F)``, and the rows with every feature finite."""
         if feature_names is not None:
             self.check_layout(feature_names)
         X = np.asarray(features, dtype=np.float64)
@@ -188,7 +221,6 @@ class EmotionModel:
                              f"model expects (n, {len(self.feature_names)}) "
                              f"({self._layout_hint()})")
         ok = np.all(np.isfinite(X), axis=1)
-        out = np.full(X.shape[0], np.nan, dtype=np.float32)
         if self.baseline == "none":
             if baseline is not None:
                 raise InputError("this emotion model was trained without a subject baseline "
@@ -204,9 +236,7 @@ class EmotionModel:
             if not np.all(np.isfinite(B[ok])):
                 raise InputError("the subject baseline is NaN/inf for rows with a face")
             X = X - B
-        if ok.any():
-            out[ok] = self._forward(X[ok])
-        return out
+        return X, ok
 
     def _forward(self, X: np.ndarray) -> np.ndarray:
         """Network levels of already baseline-relative features ``(n, F)`` (all finite)."""

@@ -5,7 +5,8 @@ Public API (pure functions and small classes over numpy arrays):
 * frames — :func:`iter_frames`, :func:`probe_video` (a video OpenCV decodes, or a folder of images);
 * smoothing — :func:`smooth_level` (:func:`kalman_level`, :func:`exponential_level`);
 * scheduling — :func:`schedule_reactions` → :class:`ReactionSchedule` of :class:`Gesture`;
-* the chain — :func:`perceive` (Haar + AAM tracking + features + network per frame),
+* the chain — :func:`perceive` (Haar + AAM tracking + features + network per frame, and the
+  out-of-range gate :func:`novelty_score` / :func:`trusted_frames`),
   :func:`gesture_law` and :func:`plan_hoap3` (the verified HOAP-3 joint plan),
   :func:`imitate_face` (the XIN-REN servo series);
 * drawing and outputs — :func:`annotate_frame`, :func:`stick_figure`, :class:`VideoSink`,
@@ -16,7 +17,8 @@ from ._draw import PANEL_WIDTH, VideoSink, annotate_frame, arm_points, stick_fig
 from ._frames import IMAGE_SUFFIXES, Frame, VideoInfo, iter_frames, probe_video
 from ._outputs import plot_level, write_frames_csv
 from ._record import frame_columns, reaction_arrays
-from ._run import HoapPlan, Perception, gesture_law, landmark_boxes, perceive, plan_hoap3
+from ._run import (HoapPlan, Perception, gesture_law, landmark_boxes, novelty_score, perceive,
+                   plan_hoap3, trusted_frames)
 from ._schedule import Gesture, ReactionSchedule, schedule_reactions
 from ._track import TRACK_KEYS, GuardedTracker
 from ._smooth import SMOOTHERS, exponential_level, kalman_level, smooth_level
@@ -28,6 +30,6 @@ __all__ = [
     "Gesture", "ReactionSchedule", "schedule_reactions",
     "PANEL_WIDTH", "VideoSink", "annotate_frame", "arm_points", "stick_figure",
     "plot_level", "write_frames_csv",
-    "TRACK_KEYS", "GuardedTracker", "Perception", "perceive", "landmark_boxes", "HoapPlan", "gesture_law", "plan_hoap3",
+    "TRACK_KEYS", "GuardedTracker", "Perception", "perceive", "landmark_boxes", "novelty_score", "trusted_frames", "HoapPlan", "gesture_law", "plan_hoap3",
     "XinrenPlan", "imitate_face", "neutral_face", "reaction_arrays", "frame_columns",
 ]

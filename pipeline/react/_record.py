@@ -3,13 +3,16 @@
 ``reaction.h5`` (schema ``emoreact.reaction`` v1), per frame (n): ``time`` s, ``box`` (n, 4) px,
 ``landmarks`` (n, 68, 2) px, ``residual`` (fit quality), ``converged``, ``face_found``,
 ``detected`` (Haar ran), ``iterations``, ``features`` (n, F) with attribute ``names``,
-``raw_level``, ``smoothed_level``; ``schedule/gesture`` (index into ``gestures/*`` or −1),
+``raw_level`` (the network's level on every face frame), ``novelty`` (max |z| of the network's
+standardised inputs), ``trusted`` (face frame with novelty <= ``max_novelty``: only these levels
+are smoothed and acted on), ``smoothed_level``; ``schedule/gesture`` (index into ``gestures/*`` or −1),
 ``schedule/clock`` s, ``schedule/hold``; per gesture (G): ``gestures/kind``, ``level``,
 ``duration``, ``nominal_duration``, ``start``, ``stop``, ``completed``, ``ok``, ``verdict``,
 ``peak_torque`` / ``rms_torque`` / ``torque_margin`` (G, nv) N m; the HOAP-3 plan per frame
 ``hoap3/q``, ``qd``, ``qdd``, ``tau`` (n, nv) and ``hoap3/joint_names``; the XIN-REN series
 ``xinren/servos`` (n, 7), ``xinren/targets`` and ``xinren/robot`` (n, 48, 2),
-``xinren/neutral68``; root attributes ``xinren_G_S``, ``xinren_G_T``, ``xinren_G_D`` (%).
+``xinren/neutral68``; root attributes ``xinren_G_S``, ``xinren_G_T``, ``xinren_G_D`` (%),
+``max_novelty`` (0 = gating off) and ``trusted_fraction`` (trusted / face frames).
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ def reaction_arrays(per: Perception, smoothed: np.ndarray, sched: ReactionSchedu
         "time": per.time, "box": per.box, "landmarks": per.landmarks, "residual": per.residual,
         "converged": per.converged, "face_found": per.face_found, "detected": per.detected,
         "iterations": per.iterations, "features": per.features,
-        "raw_level": per.raw_level, "smoothed_level": np.asarray(smoothed, np.float32),
+        "raw_level": per.raw_level, "novelty": np.asarray(per.novelty, np.float32),
+        "trusted": np.asarray(per.trusted, bool), "smoothed_level": np.asarray(smoothed, np.float32),
         "schedule/gesture": sched.gesture, "schedule/clock": sched.clock,
         "schedule/hold": sched.hold,
         "gestures/kind": np.array([g.kind for g in gs], dtype=object).astype(str)
@@ -52,14 +56,15 @@ def reaction_arrays(per: Perception, smoothed: np.ndarray, sched: ReactionSchedu
         "xinren/robot": xin.robot, "xinren/neutral68": xin.neutral68,
     }
     units = {"time": "s", "box": "px", "landmarks": "px", "raw_level": "level 1..5",
-             "smoothed_level": "level 1..5", "schedule/clock": "s", "gestures/duration": "s",
+             "novelty": "training sd", "smoothed_level": "level 1..5", "schedule/clock": "s", "gestures/duration": "s",
              "gestures/nominal_duration": "s", "gestures/peak_torque": "N m",
              "gestures/rms_torque": "N m", "gestures/torque_margin": "N m", "hoap3/q": "rad",
              "hoap3/qd": "rad/s", "hoap3/qdd": "rad/s^2", "hoap3/tau": "N m",
              "xinren/servos": "servo command 0..255", "xinren/targets": "px",
              "xinren/robot": "px", "xinren/neutral68": "px"}
     attrs = {"feature_names": list(per.feature_names),
-             "n_gestures": len(gs), "xinren_neutral_frames": xin.neutral_frames,
+             "n_gestures": len(gs), "max_novelty": float(per.max_novelty),
+             "trusted_fraction": per.trusted_fraction, "xinren_neutral_frames": xin.neutral_frames,
              **{f"xinren_{k}": v for k, v in xin.metrics.items()}}
     return arrays, units, attrs
 
@@ -73,6 +78,7 @@ def frame_columns(per: Perception, smoothed: np.ndarray, sched: ReactionSchedule
         "detected": per.detected, "box_x": per.box[:, 0], "box_y": per.box[:, 1],
         "box_w": per.box[:, 2], "box_h": per.box[:, 3], "fit_residual": per.residual,
         "raw_level": per.raw_level.astype(np.float64),
+        "novelty": np.asarray(per.novelty, np.float64), "trusted": per.trusted,
         "smoothed_level": np.asarray(smoothed, np.float64),
         "gesture": sched.gesture, "gesture_kind": kinds[sched.gesture + 1],
         "gesture_clock_s": sched.clock, "hold": sched.hold,

@@ -30,7 +30,7 @@ from ..errors import NoFaceError
 from ._frames import Frame
 from ._schedule import ReactionSchedule
 
-__all__ = ["Perception", "perceive", "HoapPlan", "plan_hoap3", "gesture_law", "landmark_boxes"]
+__all__ = ["Perception", "perceive", "novelty_score", "trusted_frames", "HoapPlan", "plan_hoap3", "gesture_law", "landmark_boxes"]
 
 
 @dataclass
@@ -66,6 +66,14 @@ class Perception:
         None for a ``"none"`` model.
     baseline_rows : int
         Face frames the baseline is the median of (0 without one).
+    novelty : ndarray, shape (n,) float32
+        Input-novelty score ``max_i |z_i|`` of the network's standardised inputs (training-split
+        standard deviations, :meth:`EmotionModel.standardised`); NaN where no face.
+    trusted : ndarray, shape (n,) bool
+        A face frame whose novelty is within ``max_novelty`` (all face frames when gating is
+        off): only these frames' levels reach the smoother and the scheduler.
+    max_novelty : float
+        The gate used (0 = off).
     """
 
     time: np.ndarray
@@ -82,10 +90,31 @@ class Perception:
     seconds: float
     baseline: np.ndarray | None = None
     baseline_rows: int = 0
+    novelty: np.ndarray | None = None
+    trusted: np.ndarray | None = None
+    max_novelty: float = 0.0
+
+    def __post_init__(self) -> None:
+        n = self.time.shape[0]
+        if self.novelty is None:
+            self.novelty = np.full(n, np.nan, dtype=np.float32)
+        if self.trusted is None:
+            self.trusted = np.asarray(self.face_found, dtype=bool).copy()
 
     @property
     def n_frames(self) -> int:
         return int(self.time.shape[0])
+
+    @property
+    def gated_level(self) -> np.ndarray:
+        """``raw_level`` with NaN on untrusted frames: what the smoother reads, shape (n,)."""
+        return np.where(self.trusted, self.raw_level, np.nan).astype(np.float32)
+
+    @property
+    def trusted_fraction(self) -> float:
+        """Trusted frames over face frames (NaN without any face)."""
+        n_face = int(np.count_nonzero(self.face_found))
+        return float(np.count_nonzero(self.trusted)) / n_face if n_face else float("nan")
 
 
 def landmark_boxes(landmarks: np.ndarray) -> np.ndarray:
@@ -97,9 +126,36 @@ def landmark_boxes(landmarks: np.ndarray) -> np.ndarray:
     return np.concatenate([lo, hi - lo], axis=1).astype(np.float32)
 
 
+def novelty_score(z: np.ndarray) -> np.ndarray:
+    """Input-novelty score ``max_i |z_i|`` per row of standardised inputs ``(n, F)`` -> ``(n,)``.
+
+    The network was fitted on rows whose ``z`` lies within a few training standard deviations; a
+    row with even one input far outside that range makes the level an extrapolation (a tanh unit
+    fed an unseen input saturates and can swing the level by several steps), so the worst input,
+    not an average over inputs, is what decides whether a reading can be trusted. NaN rows stay
+    NaN.
+    """
+    Z = np.abs(np.asarray(z, dtype=np.float64))
+    out = np.full(Z.shape[0], np.nan)
+    ok = np.all(np.isfinite(Z), axis=1)
+    if ok.any():
+        out[ok] = Z[ok].max(axis=1)
+    return out
+
+
+def trusted_frames(novelty: np.ndarray, face_found: np.ndarray, max_novelty: float) -> np.ndarray:
+    """Face frames whose novelty is at most ``max_novelty`` (every face frame when it is 0)."""
+    ff = np.asarray(face_found, dtype=bool)
+    if not max_novelty > 0:
+        return ff.copy()
+    nov = np.asarray(novelty, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return ff & np.isfinite(nov) & (nov <= max_novelty)
+
+
 def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: float,
              features_fn: Callable, on_frame: Callable[[int], None] | None = None,
-             baseline_frames: int = 0) -> Perception:
+             baseline_frames: int = 0, max_novelty: float = 0.0) -> Perception:
     """Read the face and its emotion level in every frame.
 
     Parameters
@@ -121,6 +177,11 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
     baseline_frames : int
         For a ``"median"`` model: 0 = the person's baseline is the median over all the video's
         face frames; N > 0 = over the first N face frames only (causal). Ignored otherwise.
+    max_novelty : float
+        Out-of-range gate on :func:`novelty_score` of the network's standardised inputs: a face
+        frame above it is untrusted (its level is not smoothed nor acted on; the face still
+        counts for tracking and imitation). 0 = no gating. An ``emotion_model`` without
+        ``standardised`` gets no score (NaN) and no gating.
 
     Returns
     -------
@@ -182,11 +243,15 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
         if baseline_frames > 0:
             face_rows = face_rows[:baseline_frames]
         base, base_rows = feature_baseline(face_rows), int(face_rows.shape[0])
-        level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names),
-                                                          baseline=base), dtype=np.float32)
-    else:
-        level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names)),
-                                    dtype=np.float32)
+    kw = {} if base is None else {"baseline": base}
+    level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names), **kw),
+                                dtype=np.float32)
+    novelty = np.full(n, np.nan, dtype=np.float32)
+    if hasattr(emotion_model, "standardised"):
+        # the inputs exactly as the network sees them (same baseline, same x_mean / x_std)
+        z = emotion_model.standardised(feats[found_a], list(names), **kw)
+        novelty[found_a] = novelty_score(z).astype(np.float32)
+    trusted = trusted_frames(novelty, found_a, float(max_novelty))
     seconds = time.perf_counter() - t0
     return Perception(time=np.asarray(times, dtype=np.float64), landmarks=landmarks,
                       box=landmark_boxes(landmarks), residual=np.asarray(res, dtype=np.float32),
@@ -194,7 +259,8 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
                       detected=np.asarray(det, dtype=bool),
                       iterations=np.asarray(iters, dtype=np.int32), features=feats,
                       feature_names=list(names), raw_level=level, seconds=seconds,
-                      baseline=base, baseline_rows=base_rows)
+                      baseline=base, baseline_rows=base_rows, novelty=novelty, trusted=trusted,
+                      max_novelty=float(max_novelty))
 
 
 # ------------------------------------------------------------------------------------- HOAP-3

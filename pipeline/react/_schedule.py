@@ -15,7 +15,10 @@ reacts "dynamically to the facial gestures" at 25 frames/s, so here:
   mid-way); the next one is decided at that end from the level then — the same gesture again,
   the other gesture, or rest if the level is back in the neutral band;
 * on frames without a face the robot holds its pose: the gesture clock stops and resumes with the
-  face, so a gesture is never played blind, and no gesture starts without a face.
+  face, so a gesture is never played blind, and no gesture starts without a face;
+* on an *untrusted* face frame (its network input is out of the training range, ``[react]
+  max_novelty``) a gesture in progress plays on — the face is there — but none starts: the level
+  the robot would act on is not a reading it can trust.
 """
 
 from __future__ import annotations
@@ -90,7 +93,7 @@ class ReactionSchedule:
 
 
 def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
-                       law: GestureLaw) -> ReactionSchedule:
+                       law: GestureLaw, trusted: np.ndarray | None = None) -> ReactionSchedule:
     """Plan the gestures frame by frame from the smoothed level.
 
     Parameters
@@ -103,6 +106,9 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
         Frame rate; the gesture clock advances 1/fps per frame with a face.
     law : callable
         ``law(level) -> (kind, duration_s)``, kind None inside the neutral band.
+    trusted : ndarray, shape (n_frames,), bool, optional
+        Face frames whose level reading is trusted; a gesture is decided only on these (default:
+        every face frame).
 
     Returns
     -------
@@ -112,6 +118,9 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
     ff = np.asarray(face_found, dtype=bool)
     if lv.ndim != 1 or ff.shape != lv.shape:
         raise InputError(f"level {lv.shape} and face_found {ff.shape} must be (n_frames,) alike")
+    tr = ff if trusted is None else np.asarray(trusted, dtype=bool)
+    if tr.shape != lv.shape:
+        raise InputError(f"trusted {tr.shape} must be (n_frames,) like level {lv.shape}")
     if not (np.isfinite(fps) and fps > 0):
         raise ConfigError(f"frame rate must be > 0, got {fps}")
     n = lv.shape[0]
@@ -147,7 +156,8 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
             else:
                 hold[t] = True
         if active is None and seen:
-            active = decide(t)
+            if tr[t]:
+                active = decide(t)
         elif active is None and not seen:
             hold[t] = True
         if active is not None:
