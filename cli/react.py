@@ -103,6 +103,8 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     mx = float(cfg.get("max_novelty", 0.0))
     if not (math.isfinite(mx) and mx >= 0):
         raise ConfigError(f"[react] max_novelty / --max-novelty must be >= 0 (0 = off), got {mx}")
+    if not (math.isfinite(float(cfg["onset_s"])) and float(cfg["onset_s"]) >= 0):
+        raise ConfigError(f"[react] onset_s must be >= 0 seconds, got {cfg['onset_s']}")
     nb = list(cfg["neutral_band"])
     if nb and not (len(nb) == 2 and 1.0 <= float(nb[0]) <= float(nb[1]) <= 5.0):
         raise ConfigError(f"[react] neutral_band / --neutral-band must be [low, high] with "
@@ -151,7 +153,9 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
     smoothed = R.smooth_level(per.gated_level, fps, cfg)
     law, cache, tcfg = R.gesture_law(library, robot, cfg["neutral_band"] or None)
     band = tuple(float(b) for b in tcfg["neutral_band"])
-    sched = R.schedule_reactions(smoothed, per.face_found, fps, law, trusted=per.trusted)
+    onset = max(1, int(round(float(cfg["onset_s"]) * fps)))
+    sched = R.schedule_reactions(smoothed, per.face_found, fps, law, trusted=per.trusted,
+                                 onset_frames=onset)
     hoap = R.plan_hoap3(sched, cache, library, robot)
     xin = R.imitate_face(per.landmarks, per.face_found, smoothed, fk,
                          band=band,

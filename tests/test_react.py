@@ -54,6 +54,25 @@ def test_smoothing_suppresses_one_frame_outlier(kind):
     assert sched.gestures == []
 
 
+def test_onset_debounce_ignores_brief_excursions_but_not_sustained_ones():
+    level = np.full(200, 3.0)
+    level[40:43] = 4.5    # three frames out of the band: a stray reading
+    level[120:] = 4.5     # a sustained happy face
+    face = np.ones(200, bool)
+    eager = schedule_reactions(level, face, FPS, seed_law)
+    assert [g.start for g in eager.gestures][:1] == [40]
+    calm = schedule_reactions(level, face, FPS, seed_law, onset_frames=5)
+    assert [g.kind for g in calm.gestures] == ["happy"]
+    assert calm.gestures[0].start == 124  # the fifth consecutive frame asking for it
+    # an untrusted frame breaks the run, so the count starts again after it
+    trusted = face.copy()
+    trusted[122] = False
+    late = schedule_reactions(level, face, FPS, seed_law, trusted=trusted, onset_frames=5)
+    assert late.gestures[0].start == 127
+    with pytest.raises(ConfigError):
+        schedule_reactions(level, face, FPS, seed_law, onset_frames=0)
+
+
 def test_kalman_follows_a_real_step_after_gating():
     raw = np.r_[np.full(50, 3.0), np.full(50, 4.5)]
     out = kalman_level(raw, FPS)

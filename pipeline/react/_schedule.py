@@ -93,7 +93,8 @@ class ReactionSchedule:
 
 
 def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
-                       law: GestureLaw, trusted: np.ndarray | None = None) -> ReactionSchedule:
+                       law: GestureLaw, trusted: np.ndarray | None = None,
+                       onset_frames: int = 1) -> ReactionSchedule:
     """Plan the gestures frame by frame from the smoothed level.
 
     Parameters
@@ -109,6 +110,10 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
     trusted : ndarray, shape (n_frames,), bool, optional
         Face frames whose level reading is trusted; a gesture is decided only on these (default:
         every face frame).
+    onset_frames : int
+        A gesture starts only after this many consecutive trusted frames call for the same kind
+        (1: at the first such frame). A short debounce keeps one stray reading, e.g. the first
+        trusted frame after a run of untrusted ones, from committing the robot to a 4–8 s gesture.
 
     Returns
     -------
@@ -123,6 +128,11 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
         raise InputError(f"trusted {tr.shape} must be (n_frames,) like level {lv.shape}")
     if not (np.isfinite(fps) and fps > 0):
         raise ConfigError(f"frame rate must be > 0, got {fps}")
+    if int(onset_frames) < 1:
+        raise ConfigError(f"onset_frames must be at least 1, got {onset_frames}")
+    onset = int(onset_frames)
+    streak_kind: str | None = None
+    streak = 0
     n = lv.shape[0]
     dt = 1.0 / fps
     gesture = np.full(n, -1, dtype=np.int32)
@@ -157,9 +167,18 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
                 hold[t] = True
         if active is None and seen:
             if tr[t]:
-                active = decide(t)
+                kind = law(float(lv[t]))[0]
+                same = kind is not None and kind == streak_kind
+                streak = streak + 1 if same else int(kind is not None)
+                streak_kind = kind
+                if streak >= onset:
+                    active = decide(t)
+                    streak, streak_kind = 0, None
+            else:
+                streak, streak_kind = 0, None
         elif active is None and not seen:
             hold[t] = True
+            streak, streak_kind = 0, None
         if active is not None:
             gesture[t] = len(gestures)
             clock[t] = active["clock"]
