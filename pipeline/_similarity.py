@@ -1,5 +1,6 @@
 """Least-squares similarity transforms between 2-D point sets: the one implementation every stage
-uses (AAM shape normalisation, the synthetic faces' Procrustes statistics, react's retargeting).
+uses (AAM shape normalisation, the synthetic faces' Procrustes statistics, react's retargeting),
+and generalised Procrustes analysis on them.
 
 Shapes are ``(P, 2)`` arrays (x then y) or stacks ``(n, P, 2)``. A similarity is stored as a
 ``(2, 2)`` matrix ``A = [[a, -b], [b, a]]`` (scale times rotation, no reflection) and a translation
@@ -10,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["align_similarity", "apply_similarity", "invert_similarity", "similarity_params"]
+__all__ = ["align_similarity", "apply_similarity", "generalised_procrustes", "invert_similarity",
+           "similarity_params"]
 
 
 def align_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -55,3 +57,43 @@ def similarity_params(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a = A[..., 0, 0]
     b = A[..., 1, 0]
     return np.hypot(a, b), np.arctan2(b, a)
+
+
+def generalised_procrustes(shapes: np.ndarray, max_iter: int = 50,
+                           tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised Procrustes alignment of a set of shapes (Cootes' iterative mean alignment).
+
+    Each shape is aligned by a similarity to the current mean; the mean is re-estimated, centred,
+    scaled to unit Frobenius norm and re-aligned to the first estimate (so it cannot drift in
+    rotation) until it stops changing.
+
+    Parameters
+    ----------
+    shapes : ndarray, shape (n, P, 2)
+
+    Returns
+    -------
+    aligned : ndarray, shape (n, P, 2)
+        Every shape in the mean's frame (centred, about unit norm).
+    mean : ndarray, shape (P, 2)
+        Centred, unit-norm mean shape ``x̃`` of Equ. 1.
+    """
+    X = np.asarray(shapes, dtype=np.float64)
+    X = X - X.mean(axis=1, keepdims=True)
+    ref = X[0] / np.linalg.norm(X[0])
+    mean = ref
+    aligned = X
+    for _ in range(max_iter):
+        A, t = align_similarity(X, np.broadcast_to(mean, X.shape))
+        aligned = apply_similarity(A, t, X)
+        new = aligned.mean(axis=0)
+        new -= new.mean(axis=0)
+        A0, t0 = align_similarity(new, ref)
+        new = apply_similarity(A0, t0, new)
+        new /= np.linalg.norm(new)
+        change = np.linalg.norm(new - mean)
+        mean = new
+        if change < tol:
+            break
+    A, t = align_similarity(X, np.broadcast_to(mean, X.shape))
+    return apply_similarity(A, t, X), mean

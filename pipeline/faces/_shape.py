@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .._similarity import align_similarity, apply_similarity
+from .._similarity import align_similarity, apply_similarity, generalised_procrustes
 
 __all__ = [
     "N_POINTS",
@@ -87,9 +87,8 @@ def align_to(shapes: np.ndarray, target: np.ndarray) -> np.ndarray:
     return apply_similarity(A, t, shapes)
 
 
-def procrustes_align(shapes: np.ndarray, iterations: int = 20, tol: float = 1e-10
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Generalised Procrustes analysis of 2-D shapes.
+def procrustes_align(shapes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised Procrustes analysis of 2-D shapes, expressed in the face frame of the mean.
 
     Parameters
     ----------
@@ -98,19 +97,14 @@ def procrustes_align(shapes: np.ndarray, iterations: int = 20, tol: float = 1e-1
     Returns
     -------
     aligned : ndarray, shape (n, P, 2)
-        In the face frame of the mean (IOD 1, eyes horizontal).
+        In the face frame of the mean (centroid 0, eyes horizontal, IOD 1).
     mean : ndarray, shape (P, 2)
     """
-    shapes = np.asarray(shapes, dtype=float)
-    mean = _to_face_frame(shapes[0])
-    for _ in range(iterations):
-        aligned = align_to(shapes, mean)
-        new = _to_face_frame(aligned.mean(axis=0))
-        if np.abs(new - mean).max() < tol:
-            mean = new
-            break
-        mean = new
-    return align_to(shapes, mean), mean
+    aligned, mean = generalised_procrustes(np.asarray(shapes, dtype=float))
+    # The Procrustes mean is defined up to a similarity: put it (and every shape with it) in the
+    # face frame the shipped modes and the renderer use.
+    A, t = align_similarity(mean, _to_face_frame(mean))
+    return apply_similarity(A, t, aligned), apply_similarity(A, t, mean)
 
 
 def build_shape_modes(shapes: np.ndarray, n_modes: int = 12, mirror: bool = True) -> dict:
