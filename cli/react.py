@@ -246,7 +246,8 @@ def _write_video(ctx, R, info, path, per, smoothed, sched, hoap, xin, band, robo
                 duration=g.duration if g is not None else 0.0, hold=bool(sched.hold[i]),
                 q_left=hoap.q[i, il], q_right=hoap.q[i, ir], head=head, servos=xin.servos[i],
                 time_s=fr.time, verdict="" if g is None else ("ok" if hoap.ok[gi] else "LIMIT"),
-                history=smoothed[max(0, i + 1 - span):i + 1]))
+                history=smoothed[max(0, i + 1 - span):i + 1],
+                trusted=bool(per.trusted[i]) or not bool(per.face_found[i])))
         if sink.n_frames != per.n_frames:
             raise InputError(f"{info.path}: decoded {sink.n_frames} frames on the second pass, "
                              f"{per.n_frames} on the first")

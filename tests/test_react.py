@@ -246,6 +246,8 @@ def test_annotated_frame_and_sink(tmp_path):
     c = annotate_frame(np.zeros((300, 400, 3), np.uint8), landmarks=lm, **kw, history=hist)
     d = annotate_frame(np.zeros((300, 400, 3), np.uint8), landmarks=lm, **kw)
     assert c.shape == d.shape and not np.array_equal(c, d)  # the sparkline is drawn
+    u = annotate_frame(img, landmarks=lm, **kw, trusted=False)
+    assert u.shape == a.shape and not np.array_equal(u, a)  # an untrusted reading is marked
     out = tmp_path / "a.mp4"
     with VideoSink(out, FPS) as sink:
         for _ in range(3):

@@ -196,7 +196,7 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
                    gesture: str | None, clock: float, duration: float, hold: bool,
                    q_left: np.ndarray, q_right: np.ndarray, head: np.ndarray | None,
                    servos: np.ndarray | None, time_s: float, verdict: str = "",
-                   history: np.ndarray | None = None) -> np.ndarray:
+                   history: np.ndarray | None = None, trusted: bool = True) -> np.ndarray:
     """One frame of the annotated video.
 
     Parameters
@@ -228,6 +228,9 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
     history : ndarray, shape (k,), optional
         The smoothed level of the last k frames up to this one (NaN: no face), drawn as a
         sparkline when the panel has room.
+    trusted : bool
+        False when the level reading of this face frame is out of the network's training range
+        (``[react] max_novelty``): the frame says so, since that reading is not acted on.
 
     Returns
     -------
@@ -249,6 +252,9 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
     if hold:
         cv2.putText(frame, "no face: robots hold", (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
                     (0, 0, 255), 2, cv2.LINE_AA)
+    elif not trusted:
+        cv2.putText(frame, "level untrusted (out of training range)", (8, 22),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 165, 255), 1, cv2.LINE_AA)
     cv2.putText(frame, f"t={time_s:6.2f}s", (8, H - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                 (255, 255, 255), 1, cv2.LINE_AA)
     panel = np.full((H, PANEL_WIDTH, 3), 30, dtype=np.uint8)
