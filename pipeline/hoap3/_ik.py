@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 
@@ -13,6 +15,27 @@ __all__ = ["damped_pinv", "human_ik", "link_lengths_from_tags", "retarget_arm",
            "limit_distance"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _track(step, q, t, x_ref, xd_ref, substeps: int, settle: int, settle_step=None):
+    """Integrate a closed-loop IK law (Equ. 19-20) along a reference, yielding q at every frame.
+
+    ``step(q, x, xd, dt)`` advances q by one explicit Euler step. The first frame is first
+    reached by ``settle`` steps at zero reference velocity (with ``settle_step`` if given); between
+    frames the reference is interpolated linearly over ``substeps`` steps.
+    """
+    dt0 = float(np.median(np.diff(t)))
+    first = step if settle_step is None else settle_step
+    for _ in range(settle):
+        q = first(q, x_ref[0], np.zeros_like(xd_ref[0]), dt0)
+    for k in range(len(t)):
+        if k > 0:
+            dt = (t[k] - t[k - 1]) / substeps
+            for j in range(1, substeps + 1):
+                w = j / substeps
+                q = step(q, (1 - w) * x_ref[k - 1] + w * x_ref[k],
+                         (1 - w) * xd_ref[k - 1] + w * xd_ref[k], dt)
+        yield q
 
 
 def damped_pinv(J: np.ndarray, damping: float = 1e-3) -> np.ndarray:
@@ -62,12 +85,11 @@ def human_ik(arm: HumanArm, t: np.ndarray, pos: np.ndarray, vel: np.ndarray, *, 
     """
     if gain <= 0 or substeps < 1:
         raise ConfigError("[trajectory] ik_gain must be > 0 and ik_substeps >= 1")
-    T = len(t)
     rel = pos[:, :, 1:] - pos[:, :, :1]            # (T, 2, 2, 3) elbow, hand from the shoulder
     rel_v = vel[:, :, 1:] - vel[:, :, :1]
     model, data = arm.model, arm.data
     q = arm.q_full(np.radians([80, 10, 0, -30, 80, -10, 0, -30]) if q0 is None else q0)
-    out = np.zeros((T, 8))
+    out = np.zeros((len(t), 8))
     fr = {s: arm.frames[s] for s in SIDES}
 
     def step(q, x_ref, xd_ref, dt):
@@ -84,16 +106,7 @@ def human_ik(arm: HumanArm, t: np.ndarray, pos: np.ndarray, vel: np.ndarray, *, 
             qd[arm.idx[s]] = damped_pinv(J) @ (xd_ref[a].reshape(-1) + gain * err)
         return q + dt * qd
 
-    dt0 = float(np.median(np.diff(t)))
-    for _ in range(300):  # converge on the first frame (zero reference velocity)
-        q = step(q, rel[0], np.zeros_like(rel_v[0]), dt0)
-    for k in range(T):
-        if k > 0:
-            dt = (t[k] - t[k - 1]) / substeps
-            for j in range(1, substeps + 1):
-                w = j / substeps
-                q = step(q, (1 - w) * rel[k - 1] + w * rel[k],
-                         (1 - w) * rel_v[k - 1] + w * rel_v[k], dt)
+    for k, q in enumerate(_track(step, q, t, rel, rel_v, substeps, settle=300)):
         out[k, :4] = q[arm.idx["left"]]
         out[k, 4:] = q[arm.idx["right"]]
     return out
@@ -172,15 +185,8 @@ def retarget_arm(model: pin.Model, limits: Limits, side: str, t: np.ndarray, x_r
     dist = np.linalg.norm(x_ref, axis=1, keepdims=True)
     scale = np.minimum(1.0, reach / np.maximum(dist, 1e-9))
     x_ref, xd_ref = x_ref * scale, xd_ref * scale
-    dt0 = float(np.median(np.diff(t)))
-    for _ in range(settle):  # reach the first target from q_init without a swivel drift
-        q = step(q, x_ref[0], np.zeros(3), dt0, 0.0)
-    for k in range(len(t)):
-        if k > 0:
-            dt = (t[k] - t[k - 1]) / substeps
-            for j in range(1, substeps + 1):
-                w = j / substeps
-                q = step(q, (1 - w) * x_ref[k - 1] + w * x_ref[k],
-                         (1 - w) * xd_ref[k - 1] + w * xd_ref[k], dt)
+    # settling uses the task term alone, so the first target is reached without a swivel drift
+    settle_step = functools.partial(step, null_gain=0.0)
+    for k, q in enumerate(_track(step, q, t, x_ref, xd_ref, substeps, settle, settle_step)):
         out[k] = q[idx]
     return out
