@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from ._network import DIFFERENTIABLE, Architecture, forward, loss_and_grad
+from ._network import DIFFERENTIABLE, Architecture, check_stopping, forward, loss_and_grad
 
 __all__ = ["BPSettings", "BPResult", "glorot_init", "run_backprop"]
 
@@ -64,12 +64,7 @@ class BPSettings:
             raise ConfigError(f"bp_batch must be >= 0 (0 = full batch), got {self.batch}")
         if int(self.epochs) < 0:
             raise ConfigError(f"bp_epochs must be >= 0, got {self.epochs}")
-        if int(self.patience) < 0:
-            raise ConfigError(f"bp_patience must be >= 0, got {self.patience}")
-        if self.loss not in ("l1", "l2"):
-            raise ConfigError(f"loss must be 'l1' or 'l2', got {self.loss!r}")
-        if float(self.time_budget) < 0:
-            raise ConfigError(f"time budget must be >= 0 s, got {self.time_budget}")
+        check_stopping("bp", self.patience, self.loss, self.time_budget)
 
 
 @dataclass

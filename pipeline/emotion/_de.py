@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ._network import Architecture, PassBuffers, population_forward, population_loss
+from ._network import (Architecture, PassBuffers, check_stopping, population_forward,
+                       population_loss)
 
 #: Generations whose donors :func:`run_de` draws in one :func:`select_donors` call: the ~20 small
 #: vector operations cost as much for 32 generations as for one.
@@ -108,12 +109,7 @@ class DESettings:
             raise ConfigError(f"de_bound must be >= 0 (0 = no box), got {self.bound}")
         if self.bound and max(self.init) > self.bound:
             raise ConfigError(f"de_init {list(self.init)} exceeds de_bound {self.bound}")
-        if int(self.patience) < 0:
-            raise ConfigError(f"de_patience must be >= 0, got {self.patience}")
-        if self.loss not in ("l1", "l2"):
-            raise ConfigError(f"loss must be 'l1' or 'l2', got {self.loss!r}")
-        if float(self.time_budget) < 0:
-            raise ConfigError(f"time budget must be >= 0 s, got {self.time_budget}")
+        check_stopping("de", self.patience, self.loss, self.time_budget)
 
 
 @dataclass
