@@ -15,6 +15,14 @@ __all__ = ["plot_arm_joints", "plot_demo", "plot_stick", "plot_torques"]
 _ARM = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
 
 
+def _save(fig, path: Path) -> Path:
+    """Lay out, write and close a figure (every plot here is written the same way)."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
 def _plt():
     import matplotlib
 
@@ -38,10 +46,7 @@ def plot_arm_joints(trajs: list[Trajectory], names: list[str], side: str, path: 
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"Adapted trajectories for the HOAP-3 {side} arm")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_torques(tr: Trajectory, names: list[str], limits: Limits, side: str, path: Path,
@@ -64,10 +69,7 @@ def plot_torques(tr: Trajectory, names: list[str], limits: Limits, side: str, pa
     axes[0].legend(fontsize=7, ncol=4)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"Torques of the {side} arm, {tr.kind} gesture in {tr.duration:.2f} s{note}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _skeleton(model: pin.Model, data: pin.Data, q: np.ndarray) -> list[np.ndarray]:
@@ -103,10 +105,7 @@ def plot_stick(model: pin.Model, trajs: list[Trajectory], path: Path, n_frames: 
             ax.grid(alpha=0.3)
         row[0].invert_xaxis()  # seen from the front: the robot's left on the right
         row[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_demo(t: np.ndarray, raw: np.ndarray, filtered: np.ndarray, truth: np.ndarray | None,
@@ -124,7 +123,4 @@ def plot_demo(t: np.ndarray, raw: np.ndarray, filtered: np.ndarray, truth: np.nd
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"Teacher's left hand tag, {kind} demonstration")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
