@@ -15,6 +15,7 @@ from scipy.linalg import eigh
 from scipy.spatial import Delaunay
 
 from ..errors import ConfigError, InputError
+from ._appearance import FEATURES, feature_extractor
 from ._detect import DETECTOR_DEFAULTS, detect_faces, init_shape_from_box, learn_box_template, match_box
 from ._fit import (ALGORITHMS, _Level, _to_level, estimated_ms, fit_aam, level_image,
                    prepare_image, prepare_tables, shape_diagonal)
@@ -26,12 +27,13 @@ from ._warp import build_frame, sample_texture
 __all__ = ["BUILD_DEFAULTS", "build_aam", "init_errors", "perturbed_inits", "pca_rows"]
 
 BUILD_DEFAULTS: dict[str, Any] = {
-    "scales": [0.5, 1.0], "diagonal": 90.0, "colour": False,
+    "scales": [0.5, 1.0], "diagonal": 90.0, "colour": False, "features": "grey", "frame_ring": 0.0,
+    "image_diagonal": 0.0,
     "shape_variance": 0.95, "max_shape_modes": 30,
     "texture_variance": 0.95, "max_texture_modes": 120, "appearance_variance": 0.98,
     "shape_clip": 3.0, "tolerance": 0.05,
     "poic_iterations": 20, "aic_iterations": 8,
-    "sdm_stages": 3, "sdm_pixels": 1200, "sdm_perturbations": 12, "sdm_ridge": 0.05,
+    "sdm_stages": 3, "sdm_pixels": 1200, "sdm_sampling": "random", "sdm_perturbations": 12, "sdm_ridge": 0.05,
     "sdm_max_samples": 20000, "sdm_broad_fraction": 0.5, "sdm_spread": [0.06, 5.0, 0.05],
     "candidates": ["poic", "aic", "sdm"], "time_budget_ms": 4.0,
     "select_faces": 100, "residual_quantile": 0.99, "residual_margin": 1.25,
@@ -107,8 +109,16 @@ def _check_config(cfg: dict[str, Any]) -> None:
     for key in ("shape_variance", "texture_variance", "appearance_variance"):
         if not (0 < float(cfg[key]) <= 1):
             raise ConfigError(f"[fit_aam] {key} must be in (0, 1], got {cfg[key]}")
+    if not (0.0 <= float(cfg["frame_ring"]) <= 1.0):
+        raise ConfigError(f"[fit_aam] frame_ring must be in [0, 1], got {cfg['frame_ring']}")
+    if not (float(cfg["image_diagonal"]) == 0 or float(cfg["image_diagonal"]) >= 20):
+        raise ConfigError(f"[fit_aam] image_diagonal must be 0 (= diagonal) or >= 20 px, got {cfg['image_diagonal']}")
+    if cfg["sdm_sampling"] not in ("random", "landmarks"):
+        raise ConfigError(f"[fit_aam] sdm_sampling must be random or landmarks, got {cfg['sdm_sampling']!r}")
     if float(cfg["diagonal"]) < 20:
         raise ConfigError(f"[fit_aam] diagonal must be >= 20 px, got {cfg['diagonal']}")
+    if cfg["features"] not in FEATURES:
+        raise ConfigError(f"[fit_aam] features must be one of {', '.join(FEATURES)}, got {cfg['features']!r}")
     bad = [a for a in cfg["candidates"] if a not in ALGORITHMS]
     if bad or not cfg["candidates"]:
         raise ConfigError(f"[fit_aam] candidates: unknown algorithm(s) {bad} (known: {', '.join(ALGORITHMS)})")
@@ -188,6 +198,9 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
         raise InputError("training landmarks contain NaN")
     n, P = L.shape[:2]
     channels = 3 if cfg["colour"] else 1
+    extractor = feature_extractor(cfg["features"])
+    tex_channels = extractor.channels(channels)
+    gradients = any(a != "sdm" for a in cfg["candidates"])
     if channels == 3 and np.asarray(images).ndim != 4:
         raise ConfigError("[fit_aam] colour = true needs colour (BGR) images; the data set is grey")
     t_start = time.perf_counter()
@@ -207,9 +220,10 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
 
     # reference frames, one per scale
     diag = float(cfg["diagonal"])
+    vdiag = float(cfg["image_diagonal"]) or diag       # resolution the face is seen at
     scales: list[ScaleModel] = []
     for f in cfg["scales"]:
-        frame = build_frame(mean, triangles, diag * f)
+        frame = build_frame(mean, triangles, diag * f, ring=float(cfg["frame_ring"]))
         A, _ = align_similarity(mean, frame.shape)
         sigma = float(np.hypot(A[0, 0], A[1, 0]))
         basis, _ = np.linalg.qr(np.concatenate([_similarity_basis(frame.shape), shape_modes], 1))
@@ -218,13 +232,14 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
                                  tex_var=np.zeros(0)))
 
     # textures (Equ. 2), one float32 matrix per scale, filled in place
-    texs = [np.empty((n, sm.frame.n_pixels * channels), dtype=np.float32) for sm in scales]
+    texs = [np.empty((n, sm.frame.n_pixels * tex_channels), dtype=np.float32) for sm in scales]
     for i in progress(range(n)):
         img = prepare_image(images[i], channels)
         d = shape_diagonal(L[i])
         for sm, X in zip(scales, texs):
-            im, kx, ky = level_image(img, sm.factor * diag / d)
-            X[i] = normalise_texture(sample_texture(im, sm.frame, _to_level(L[i], kx, ky)).ravel())
+            im, kx, ky = level_image(img, sm.factor * vdiag / d)
+            X[i] = normalise_texture(sample_texture(extractor(im), sm.frame,
+                                                    _to_level(L[i], kx, ky)).ravel())
 
     # texture PCA (Equ. 3) and combined model (Equ. 4-5) per scale
     for sm, X in zip(scales, texs):
@@ -239,7 +254,7 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
         w, Q = np.maximum(w[::-1], 0), Q[:, ::-1]
         kc = _choose_k(w, float(cfg["appearance_variance"]), b.shape[1])
         sm.q, sm.c_var = Q[:, :kc].copy(), w[:kc]
-        prepare_tables(sm, channels, triangles)
+        prepare_tables(sm, tex_channels, triangles, gradients=gradients)
         log(f"scale {sm.factor:g}: {sm.frame.n_pixels} px, {modes.shape[1]} texture modes, "
             f"{kc} appearance modes")
     del texs
@@ -248,7 +263,8 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
                 triangles=triangles, diagonal=diag, channels=channels, scales=scales,
                 box_template=np.zeros((P, 2)), meta={"shape_clip": float(cfg["shape_clip"]),
                                                        "tolerance": float(cfg["tolerance"]),
-                                                       "n_train": int(n)})
+                                                       "n_train": int(n)},
+                features=extractor.name, image_diagonal=float(cfg["image_diagonal"]))
     det = {k: cfg[k] for k in DETECTOR_DEFAULTS}
     model.meta["detector"] = det
 
@@ -293,8 +309,8 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
     res = []
     for i in rng.permutation(len(src_l))[:500]:
         img = prepare_image(src_img[i], channels)
-        im, kx, ky = level_image(img, diag / shape_diagonal(src_l[i]))
-        res.append(levels[-1].residual(levels[-1].sample(im, _to_level(src_l[i], kx, ky))))
+        im, kx, ky = level_image(img, vdiag / shape_diagonal(src_l[i]))
+        res.append(levels[-1].residual(levels[-1].sample(extractor(im), _to_level(src_l[i], kx, ky))))
     model.residual_threshold = float(np.quantile(res, float(cfg["residual_quantile"]))
                                      * float(cfg["residual_margin"]))
     model.meta["residual_at_truth_median"] = float(np.median(res))
@@ -332,10 +348,11 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
     clip = float(cfg["shape_clip"])
     ridge = float(cfg["sdm_ridge"])
     stages = int(cfg["sdm_stages"])
-    channels = model.channels
+    channels = model.tex_channels
+    extractor = model.extractor
     for lv, sm in zip(levels, model.scales):
         npx = sm.frame.n_pixels
-        keep = np.sort(np.random.default_rng(1234).permutation(npx)[: int(cfg["sdm_pixels"])])
+        keep = _sdm_pixels(sm.frame, int(cfg["sdm_pixels"]), str(cfg["sdm_sampling"]))
         sm.tables["sdm_pixels"] = keep
         lv.sdm_w = np.ascontiguousarray(sm.frame.weights[keep], dtype=np.float32)
         F = keep.size * channels
@@ -349,20 +366,15 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
             for i in progress(range(n)):
                 img = prepare_image(images[i], channels)
                 for j in range(starts[i], starts[i + 1]):
-                    im, kx, ky = level_image(img, sm.factor * model.diagonal / d0[j])
+                    im, kx, ky = level_image(img, sm.factor * model.view_diagonal / d0[j])
                     sl = _to_level(cur[j], kx, ky)
                     A, t = lv.align(sl)
                     Ai = np.linalg.inv(A)
                     tl = _to_level(truth[j], kx, ky)
                     tgt[j] = (((tl - t) @ Ai.T) - ((sl - t) @ Ai.T)).ravel() @ lv.B
-                    phi[j, :-1] = lv.sample(im, sl, lv.sdm_w)
+                    phi[j, :-1] = lv.sample(extractor(im), sl, lv.sdm_w)
                     sims.append((kx, ky, A, t))
-            G = (phi.T @ phi).astype(np.float64)
-            lam = ridge * float(np.mean(np.diag(G)[:-1]))
-            G[np.arange(F), np.arange(F)] += lam
-            # float32 products: the sample matrix is never copied to float64
-            R = np.linalg.solve(G, (phi.T @ tgt.astype(np.float32)).astype(np.float64)).T
-            rs.append(R.astype(np.float32))
+            rs.append(_ridge(phi, tgt, ridge))
             dp = (phi @ rs[-1].T).astype(np.float64)
             for j in range(face.size):
                 kx, ky, A, t = sims[j]
@@ -373,6 +385,61 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
             err = np.mean([nme(c, t) for c, t in zip(cur[:2000], truth[:2000])])
             log(f"regression scale {sm.factor:g} stage {_stage + 1}: training NME {err:.4f}")
         sm.tables["sdm_r"] = np.stack(rs)
+
+
+def _sdm_pixels(frame, k: int, sampling: str) -> np.ndarray:
+    """The frame pixels the regressors read (sorted): ``random`` — a fixed random subset;
+    ``landmarks`` — the pixels nearest each landmark, an equal share per landmark (a patch
+    around every point, as local-descriptor regression reads them), remainder at random."""
+    npx = frame.n_pixels
+    if sampling == "random" or k >= npx:
+        return np.sort(np.random.default_rng(1234).permutation(npx)[:k])
+    xy = frame.xy
+    d = np.linalg.norm(xy[:, None, :] - frame.shape[None], axis=2)         # (N, P)
+    per = max(1, k // frame.shape.shape[0])
+    chosen = np.unique(np.argsort(d, axis=0, kind="stable")[:per].ravel())
+    rest = np.setdiff1d(np.arange(npx), chosen)
+    extra = np.random.default_rng(1234).permutation(rest)[: max(0, k - chosen.size)]
+    return np.sort(np.concatenate([chosen, extra]))[:k]
+
+
+def _ridge(phi: np.ndarray, tgt: np.ndarray, ridge: float) -> np.ndarray:
+    """Ridge regression ``tgt ≈ phi R^T`` with an unpenalised bias (the last column of ``phi``,
+    all ones); ``λ = ridge ×`` the mean feature energy. Solved on the smaller side: the
+    ``(F+1)²`` normal equations when samples outnumber features, else the ``n²`` dual system of
+    the centred data (the same minimiser) — feature textures have many more values than a few
+    real faces give samples.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (n, F + 1) float32
+    tgt : ndarray, shape (n, n_p)
+
+    Returns
+    -------
+    R : ndarray, shape (n_p, F + 1) float32
+    """
+    n, F1 = phi.shape
+    F = F1 - 1
+    if n > F:
+        G = (phi.T @ phi).astype(np.float64)
+        lam = ridge * float(np.mean(np.diag(G)[:-1]))
+        G[np.arange(F), np.arange(F)] += lam
+        # float32 products: the sample matrix is never copied to float64
+        R = np.linalg.solve(G, (phi.T @ tgt.astype(np.float32)).astype(np.float64)).T
+        return R.astype(np.float32)
+    X = phi[:, :-1]
+    mu = X.mean(axis=0)
+    Xc = X - mu
+    t_mu = tgt.mean(axis=0)
+    K = (Xc @ Xc.T).astype(np.float64)
+    # the primal's λ: ridge × mean diagonal of X^T X (uncentred, as above)
+    lam = ridge * float(np.einsum("ij,ij->", X, X, dtype=np.float64)) / F
+    K[np.arange(n), np.arange(n)] += lam
+    alpha = np.linalg.solve(K, tgt - t_mu)                       # (n, n_p)
+    W = (Xc.T @ alpha.astype(np.float32)).T.astype(np.float64)  # (n_p, F)
+    b = t_mu - W @ mu
+    return np.concatenate([W, b[:, None]], axis=1).astype(np.float32)
 
 
 def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, rng, log) -> None:

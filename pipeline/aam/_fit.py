@@ -21,11 +21,12 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, InputError
+from ._appearance import FeatureImage
 from ._model import AAM, ScaleModel, normalise_texture
 from ._warp import Frame, extend_frame_image
 
-__all__ = ["ALGORITHMS", "FitResult", "estimated_ms", "fit_aam", "prepare_image", "prepare_tables",
-           "texture_residual"]
+__all__ = ["ALGORITHMS", "FitResult", "estimated_ms", "feature_view", "fit_aam", "prepare_image",
+           "prepare_tables", "texture_residual"]
 
 ALGORITHMS = ("poic", "aic", "sdm", "sdm+poic")
 
@@ -88,8 +89,11 @@ def photometric_basis(modes: np.ndarray, mean: np.ndarray) -> np.ndarray:
     return q[:, keep]
 
 
-def prepare_tables(sm: ScaleModel, channels: int, triangles: np.ndarray) -> None:
-    """Precompute the gradient-fitter tables of one level into ``sm.tables``.
+def prepare_tables(sm: ScaleModel, channels: int, triangles: np.ndarray, *,
+                   gradients: bool = True) -> None:
+    """Precompute the gradient-fitter tables of one level into ``sm.tables``; ``channels`` is
+    the texture's values per pixel. Without ``gradients`` (a regression-only model) only the
+    composition tables are made: the gradient tables are the bulk of a feature model's size.
 
     ``dwx, dwy`` (N, n_p): Jacobian of the warp at the identity, ``Σ_v bary_v B_v``.
     ``grad_mean`` (D, 2), ``grad_modes`` (D, 2, kg): frame gradients of ``g̃`` and each mode.
@@ -103,6 +107,10 @@ def prepare_tables(sm: ScaleModel, channels: int, triangles: np.ndarray) -> None
     bx, by = B[0::2], B[1::2]                                     # (P, n_p)
     dwx = f.weights.astype(np.float64) @ bx                       # (N, n_p)
     dwy = f.weights.astype(np.float64) @ by
+    sm.tables.update(_composition_tables(f.shape, triangles))
+    sm.tables.update({"dwx": dwx.astype(np.float32), "dwy": dwy.astype(np.float32)})
+    if not gradients:
+        return
     g_mean = _frame_gradient(f, sm.tex_mean, channels)            # (D, 2)
     kg = sm.tex_modes.shape[1]
     g_modes = np.empty((g_mean.shape[0], 2, kg), dtype=np.float32)
@@ -114,7 +122,15 @@ def prepare_tables(sm: ScaleModel, channels: int, triangles: np.ndarray) -> None
     sd_po = sd - A @ (A.T @ sd)
     H = sd_po.T @ sd_po
     R = np.linalg.solve(H + 1e-8 * np.trace(H) * np.eye(H.shape[0]), sd_po.T)
-    s0 = f.shape
+    sm.tables.update({
+        "grad_mean": g_mean.astype(np.float32), "grad_modes": g_modes,
+        "poic_r": R.astype(np.float32),
+    })
+
+
+def _composition_tables(s0: np.ndarray, triangles: np.ndarray) -> dict[str, np.ndarray]:
+    """``tri_inv`` (T, 2, 2) and ``vert_tri`` (P, T): the inverse edge matrices of the frame's
+    triangles and each vertex's area weights over its triangles (warp composition)."""
     e1 = s0[triangles[:, 1]] - s0[triangles[:, 0]]
     e2 = s0[triangles[:, 2]] - s0[triangles[:, 0]]
     D0 = np.stack([e1, e2], axis=2)                               # columns are edges
@@ -124,12 +140,7 @@ def prepare_tables(sm: ScaleModel, channels: int, triangles: np.ndarray) -> None
     for k in range(3):
         vt[triangles[:, k], np.arange(triangles.shape[0])] = area
     vt /= np.maximum(vt.sum(axis=1, keepdims=True), 1e-12)
-    sm.tables.update({
-        "dwx": dwx.astype(np.float32), "dwy": dwy.astype(np.float32),
-        "grad_mean": g_mean.astype(np.float32), "grad_modes": g_modes,
-        "poic_r": R.astype(np.float32), "tri_inv": np.linalg.inv(safe),
-        "vert_tri": vt.astype(np.float64),
-    })
+    return {"tri_inv": np.linalg.inv(safe), "vert_tri": vt.astype(np.float64)}
 
 
 # ------------------------------------------------------------------------------ runtime level
@@ -142,7 +153,7 @@ class _Level:
         t = sm.tables
         self.sm = sm
         self.frame = sm.frame
-        self.channels = model.channels
+        self.channels = model.tex_channels
         self.s0 = sm.frame.shape.astype(np.float64)
         self.P = self.s0.shape[0]
         self.B = sm.basis.astype(np.float64)
@@ -156,12 +167,13 @@ class _Level:
         self.At = np.ascontiguousarray(self.A.T)
         self.Ap = np.ascontiguousarray(photometric_basis(sm.tex_modes, sm.tex_mean), dtype=np.float32)
         self.Apt = np.ascontiguousarray(self.Ap.T)
-        self.R = np.ascontiguousarray(t["poic_r"], dtype=np.float32)
+        # gradient tables are absent from models built for the regression cascade only
+        self.R = np.ascontiguousarray(t["poic_r"], dtype=np.float32) if "poic_r" in t else None
         rep = np.repeat(np.arange(sm.frame.n_pixels), self.channels)
         self.dwx = np.ascontiguousarray(t["dwx"][rep], dtype=np.float32)
         self.dwy = np.ascontiguousarray(t["dwy"][rep], dtype=np.float32)
-        self.gmean = np.ascontiguousarray(t["grad_mean"], dtype=np.float32)
-        self.gmodes = np.ascontiguousarray(t["grad_modes"], dtype=np.float32)
+        self.gmean = np.ascontiguousarray(t["grad_mean"], dtype=np.float32) if "grad_mean" in t else None
+        self.gmodes = np.ascontiguousarray(t["grad_modes"], dtype=np.float32) if "grad_modes" in t else None
         self.tri_inv = t["tri_inv"]
         self.vert_tri = t["vert_tri"]
         self.sdm_w = None
@@ -215,9 +227,16 @@ class _Level:
         return s - np.einsum("pij,pj->pi", Av, ds)
 
     def residual(self, g: np.ndarray) -> float:
+        return self.explain(g)[0]
+
+    def explain(self, g: np.ndarray) -> tuple[float, np.ndarray]:
+        """Texture residual and texture parameters ``b_g = P_g^T (g - g̃)`` (Equ. 3) of a
+        normalised texture, with one product: the modes are orthonormal, so the unexplained
+        energy is ``|e|² - |b_g|²`` (no reconstruction ``P_g b_g`` is formed)."""
         e = g - self.A0
-        r = e - self.A @ (self.At @ e)
-        return float(np.sqrt((r * r).mean()))
+        b = (self.At @ e).astype(np.float64)
+        energy = float(np.dot(e.astype(np.float64), e)) - float(b @ b)
+        return float(np.sqrt(max(energy, 0.0) / e.size)), b
 
     # algorithms ------------------------------------------------------------------------------
     def poic(self, img, s, iters, clip, tol):
@@ -267,6 +286,9 @@ class _Level:
         return s, len(rs)
 
     def run(self, algorithm: str, img, s, iters, clip, tol):
+        if algorithm in ("poic", "aic", "sdm+poic") and (self.R is None or self.gmodes is None):
+            raise ConfigError(f"this AAM has no gradient tables for {algorithm!r} (built with "
+                              "candidates = [\"sdm\"] only)")
         if algorithm == "poic":
             return self.poic(img, s, iters, clip, tol)
         if algorithm == "aic":
@@ -321,6 +343,43 @@ def level_image(img: np.ndarray, k: float) -> tuple[np.ndarray, float, float]:
     return out, nw / w, nh / h
 
 
+#: the feature image of a fit is computed on a crop of the level image around the shape, this
+#: many shape diagonals beyond its box on every side (plus the filters' reach), so that a large
+#: video frame costs no more than a face-sized patch; samples never reach the crop's border
+VIEW_MARGIN = 0.15
+
+
+def feature_view(extractor: FeatureImage, im: np.ndarray, s: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The feature image the fitter samples at one level, and its origin in the level image.
+
+    Parameters
+    ----------
+    extractor : FeatureImage
+    im : ndarray, shape (h, w) or (h, w, 3) float32
+        The level image (see :func:`level_image`).
+    s : ndarray, shape (P, 2)
+        The current shape in level-image pixels; the crop is placed around it.
+
+    Returns
+    -------
+    features : ndarray, shape (h', w'[, C]) float32
+        ``im`` itself for the identity (grey) extractor, else the features of the crop.
+    origin : ndarray, shape (2,)
+        Level-image position of the crop's pixel (0, 0): ``s_view = s - origin``.
+    """
+    if extractor.identity:
+        return im, np.zeros(2)
+    h, w = im.shape[:2]
+    lo, hi = s.min(axis=0), s.max(axis=0)
+    pad = VIEW_MARGIN * float(np.hypot(*(hi - lo))) + 6.0
+    x0, y0 = (int(max(0, np.floor(v - pad))) for v in lo)
+    x1, y1 = int(min(w, np.ceil(hi[0] + pad) + 1)), int(min(h, np.ceil(hi[1] + pad) + 1))
+    if x1 - x0 < 8 or y1 - y0 < 8:                       # shape outside the image: whole image
+        x0, y0, x1, y1 = 0, 0, w, h
+    return extractor(im[y0:y1, x0:x1]), np.array([x0, y0], dtype=np.float64)
+
+
 def _to_level(s: np.ndarray, kx: float, ky: float) -> np.ndarray:
     return (s + 0.5) * np.array([kx, ky]) - 0.5
 
@@ -350,9 +409,11 @@ def texture_residual(model: AAM, image: np.ndarray, landmarks: np.ndarray) -> fl
     """Texture residual (the fit-quality score) of ``landmarks`` on ``image`` at the finest level."""
     lv = runtime_levels(model)[-1]
     img = prepare_image(image, model.channels)
-    k = model.scales[-1].factor * model.diagonal / max(shape_diagonal(landmarks), 1e-6)
+    k = model.scales[-1].factor * model.view_diagonal / max(shape_diagonal(landmarks), 1e-6)
     im, kx, ky = level_image(img, k)
-    return lv.residual(lv.sample(im, _to_level(np.asarray(landmarks, np.float64), kx, ky)))
+    sl = _to_level(np.asarray(landmarks, np.float64), kx, ky)
+    fim, origin = feature_view(model.extractor, im, sl)
+    return lv.residual(lv.sample(fim, sl - origin))
 
 
 def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
@@ -392,19 +453,19 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
         raise InputError("fit_aam: init_shape contains NaN or inf")
     d0 = max(shape_diagonal(s), 1e-6)
     per_level = []
+    extractor = model.extractor
     for lv, sm, step in zip(levels, model.scales, plan):
-        im, kx, ky = level_image(img, sm.factor * model.diagonal / d0)
-        s_in, _, _, _ = lv.project(_to_level(s, kx, ky), clip)
-        sl, n = lv.run(step["algorithm"], im, s_in, int(step.get("iterations", 10)), clip, tol)
+        im, kx, ky = level_image(img, sm.factor * model.view_diagonal / d0)
+        s_lv = _to_level(s, kx, ky)
+        fim, origin = feature_view(extractor, im, s_lv)
+        s_in, _, _, _ = lv.project(s_lv - origin, clip)
+        sl, n = lv.run(step["algorithm"], fim, s_in, int(step.get("iterations", 10)), clip, tol)
         if not _plausible_step(s_in, sl):
             sl = s_in                     # a diverged level is undone rather than passed on
         per_level.append(int(n))
-        s = _from_level(sl, kx, ky)
-    g = lv.sample(im, sl)
-    residual = lv.residual(g)
+        s = _from_level(sl + origin, kx, ky)
+    residual, b_g = lv.explain(lv.sample(fim, sl))
     b_s, _, _ = model.shape_params(s, clip=clip)
-    sm = model.scales[-1]
-    b_g = (lv.At @ (g - lv.A0)).astype(np.float64)
     c = model.appearance_params(b_s, b_g)
     return FitResult(landmarks=s.astype(np.float32), b_s=b_s.astype(np.float32),
                      c=c.astype(np.float32), residual=residual,
@@ -424,7 +485,7 @@ def estimated_ms(model: AAM, plan: list[dict], level_iterations: tuple) -> float
         D = sm.tex_mean.size
         kg = sm.tex_modes.shape[1]
         n_p = sm.basis.shape[1]
-        F = sm.tables["sdm_pixels"].size * model.channels if "sdm_pixels" in sm.tables else 0
+        F = sm.tables["sdm_pixels"].size * model.tex_channels if "sdm_pixels" in sm.tables else 0
         poic = 0.10 + 1.3e-5 * D
         aic = 0.23 + 7.2e-8 * (2 * D * n_p * kg + 4 * D * kg + 2 * D * n_p * n_p)
         sdm = 0.14 + 2e-8 * F * n_p
@@ -434,5 +495,8 @@ def estimated_ms(model: AAM, plan: list[dict], level_iterations: tuple) -> float
             unit = (k * sdm + max(n - k, 0) * poic) / max(n, 1)
         else:
             unit = {"poic": poic, "aic": aic, "sdm": sdm}[a]
-        total += 0.06 + n * unit
+        # a feature image of the face-sized crop per level (about 2.3x the frame's area)
+        feats = 0.0 if model.extractor.identity else \
+            2.5e-6 * 2.3 * sm.frame.height * sm.frame.width * model.tex_channels
+        total += 0.06 + feats + n * unit
     return total

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from ..artefacts import read_artefact, write_artefact
-from ..errors import ArtefactError
+from ..errors import ArtefactError, ConfigError
+from ._appearance import FeatureImage, feature_extractor
 from ._procrustes import align_similarity, apply_similarity
 from ._warp import Frame, warp_from_frame
 
@@ -99,7 +100,7 @@ class AAM:
     diagonal : float
         Bounding-box diagonal of the mean shape in the finest frame, pixels.
     channels : int
-        1 (grey) or 3 (BGR).
+        1 (grey) or 3 (BGR): the images the model reads.
     scales : list of ScaleModel
         Coarse to fine.
     box_template : ndarray, shape (P, 2)
@@ -111,6 +112,9 @@ class AAM:
         Per scale (coarse to fine): ``{"algorithm": ..., "iterations": ...}`` — the default fit.
     meta : dict
         Build measurements and settings (markup, detector parameters, selection table, ...).
+    features : str
+        The dense feature image the texture is sampled from (``grey``, ``igo``, ``hog``; see
+        :mod:`._appearance`); textures have ``tex_channels`` values per frame pixel.
     """
 
     mean_shape: np.ndarray
@@ -124,6 +128,26 @@ class AAM:
     residual_threshold: float = np.inf
     plan: list[dict[str, Any]] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
+    features: str = "grey"
+    image_diagonal: float = 0.0
+
+    @property
+    def view_diagonal(self) -> float:
+        """Shape diagonal (px) at which the finest level sees the face: ``image_diagonal`` when
+        set, else the frame's ``diagonal``. The frame's warp weights are barycentric, so the
+        frame's sampling density (``diagonal``) and the image resolution it samples are
+        independent: a feature model can read a sharper image than its frame has pixels."""
+        return float(self.image_diagonal or self.diagonal)
+
+    @property
+    def extractor(self) -> FeatureImage:
+        """The feature extractor named by :attr:`features`."""
+        return feature_extractor(self.features)
+
+    @property
+    def tex_channels(self) -> int:
+        """Texture values per frame pixel: the feature image's channels."""
+        return self.extractor.channels(self.channels)
 
     @property
     def n_points(self) -> int:
@@ -223,8 +247,14 @@ class AAM:
         A, t = align_similarity(self.mean_shape, sm.frame.shape)
         pts = apply_similarity(A, t, np.asarray(shape, np.float64))
         pts = pts - pts.mean(0) + np.array([size / 2.0, size / 2.0])
-        tex_img = (np.asarray(texture) * 40.0 + 128.0).reshape(sm.frame.n_pixels, self.channels)
-        img, _ = warp_from_frame(tex_img if self.channels > 1 else tex_img[:, 0], sm.frame, pts,
+        tex = np.asarray(texture, dtype=np.float64).reshape(sm.frame.n_pixels, self.tex_channels)
+        if not self.extractor.identity:
+            # a feature texture is no picture: show its local energy (hog) or its horizontal
+            # gradient component (igo), standardised like a normalised grey texture
+            tex = np.linalg.norm(tex, axis=1) if self.features == "hog" else tex[:, 0]
+            tex = ((tex - tex.mean()) / max(float(tex.std()), 1e-9))[:, None]
+        tex_img = tex * 40.0 + 128.0
+        img, _ = warp_from_frame(tex_img if tex_img.shape[1] > 1 else tex_img[:, 0], sm.frame, pts,
                                  (size, size))
         return np.clip(img, 0, 255).astype(np.uint8), pts
 
@@ -261,7 +291,8 @@ def save_aam(path: str | Path, model: AAM, *, config: Any = None, seed: int | No
         "sigmas": [float(s.sigma) for s in model.scales],
         "ws": [float(s.ws) for s in model.scales],
         "residual_threshold": float(model.residual_threshold),
-        "plan": model.plan, "meta": model.meta,
+        "plan": model.plan, "meta": model.meta, "features": str(model.features),
+        "image_diagonal": float(model.image_diagonal),
     }
     return write_artefact(path, SCHEMA, arrays, schema_version=SCHEMA_VERSION, attrs=attrs,
                           units={"mean_shape": "unit-norm model frame",
@@ -298,7 +329,11 @@ def load_aam(path: str | Path) -> AAM:
                     shape_var=art["shape_var"], triangles=tri, diagonal=float(a["diagonal"]),
                     channels=int(a["channels"]), scales=scales, box_template=art["box_template"],
                     residual_threshold=float(a["residual_threshold"]), plan=list(a["plan"]),
-                    meta=dict(a.get("meta") or {}))
+                    meta=dict(a.get("meta") or {}), features=str(a.get("features", "grey")),
+                    image_diagonal=float(a.get("image_diagonal", 0.0)))
+        model.extractor                                   # an unknown feature name fails here
     except KeyError as exc:
         raise ArtefactError(f"{art.path}: incomplete AAM artefact (missing {exc})") from None
+    except ConfigError as exc:
+        raise ArtefactError(f"{art.path}: {exc}") from None
     return model

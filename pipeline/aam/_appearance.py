@@ -1,0 +1,164 @@
+"""Dense feature images for feature-based AAMs: the texture the model learns and the regression
+cascade reads is sampled from a feature image of the face instead of its raw grey levels.
+
+Raw intensities make an AAM learn lighting, skin tone and camera response, and a model built on
+a few faces transfers badly to new people. Feature-based AAMs (Tzimiropoulos & Pantic, ICCV 2013;
+Antonakos et al., "Feature-based Lucas-Kanade and Active Appearance Models", IEEE TIP 2015;
+menpofit's ``holistic_features``) warp a dense descriptor image instead — every pixel carries a
+vector describing the local edge structure, which changes far less between people and cameras.
+
+Three extractors, chosen by class (``[fit_aam] features`` names one through :data:`FEATURES`):
+
+``grey``  the image itself (the classic AAM, seed 000 Equ. 2-3).
+``igo``   image gradient orientations: ``(cos φ, sin φ)`` of the gradient of the lightly smoothed
+          image, per pixel (Tzimiropoulos et al., "Subspace learning from image gradient
+          orientations", PAMI 2012) — invariant to gain and bias, 2 channels.
+``hog``   a dense HOG / dense-SIFT-like descriptor: gradient magnitude soft-binned into 8 signed
+          orientations, pooled by a Gaussian of ``cell`` px, divided by the local energy of the
+          pooled histogram over a Gaussian of ``2 cell`` px (block normalisation) — 8 channels.
+
+Every extractor maps a float32 image ``(H, W)`` (grey) or ``(H, W, 3)`` (BGR) to a float32 feature
+image ``(H, W, C)`` (``grey`` keeps the input's layout) with OpenCV's filters, so sampling it in
+the reference frame is one ``cv2.remap`` whatever ``C``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from ..errors import ConfigError
+
+__all__ = ["FEATURES", "FeatureImage", "GreyFeatures", "HOGFeatures", "IGOFeatures",
+           "feature_extractor"]
+
+
+@dataclass(frozen=True)
+class FeatureImage:
+    """Base of the dense feature extractors (see the module docstring)."""
+
+    name: ClassVar[str] = ""
+    #: whether the feature image is the input itself (no crop, no copy)
+    identity: ClassVar[bool] = False
+
+    def channels(self, image_channels: int) -> int:
+        """Channels ``C`` of the feature image for an input with ``image_channels``."""
+        raise NotImplementedError
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    if image.ndim == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    return image
+
+
+def _gradients(image: np.ndarray, smooth: float) -> tuple[np.ndarray, np.ndarray]:
+    g = np.ascontiguousarray(_grey(image), dtype=np.float32)
+    if smooth > 0:
+        g = cv2.GaussianBlur(g, (0, 0), smooth)
+    # central differences [-1, 0, 1] / 2 (ksize=1 is OpenCV's un-smoothed derivative)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=1, scale=0.5, borderType=cv2.BORDER_REPLICATE)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=1, scale=0.5, borderType=cv2.BORDER_REPLICATE)
+    return gx, gy
+
+
+@dataclass(frozen=True)
+class GreyFeatures(FeatureImage):
+    """The image's own grey (or BGR) values."""
+
+    name: ClassVar[str] = "grey"
+    identity: ClassVar[bool] = True
+
+    def channels(self, image_channels: int) -> int:
+        return image_channels
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        return image
+
+
+@dataclass(frozen=True)
+class IGOFeatures(FeatureImage):
+    """Image gradient orientations ``(cos φ, sin φ)``; ``smooth`` is the pre-blur sigma, px.
+
+    Where the gradient vanishes (flat regions) both channels go to zero smoothly rather than
+    taking an arbitrary angle: ``cos φ = gx / (|g| + eps)``, ``eps`` in grey levels per px (a
+    constant, so the features of a crop equal those of the whole image away from its border).
+    """
+
+    name: ClassVar[str] = "igo"
+    smooth: float = 1.0
+    eps: float = 1.0
+
+    def channels(self, image_channels: int) -> int:
+        return 2
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        gx, gy = _gradients(image, self.smooth)
+        inv = 1.0 / (cv2.magnitude(gx, gy) + np.float32(self.eps))
+        return np.dstack([gx * inv, gy * inv])
+
+
+@dataclass(frozen=True)
+class HOGFeatures(FeatureImage):
+    """Dense histograms of oriented gradients (signed bins, Gaussian cells, block-normalised).
+
+    Each gradient ``g`` votes into bin ``b`` (direction ``u_b`` at ``2πb / bins``) with
+    ``max(0, g·u_b)² / |g|`` = ``|g| cos²`` of its angle to the bin, for angles under 90°: a
+    smooth soft binning computed by one matrix product for all bins (no per-pixel scatter). The
+    votes are pooled by a Gaussian of ``cell`` px (the cells) and divided by the square root of
+    their energy pooled over ``2 cell`` px (block normalisation) plus ``eps`` (grey levels per
+    px), so that flat regions stay near zero instead of amplifying noise.
+
+    Attributes
+    ----------
+    bins : int
+        Orientation bins over 0..2π (signed: a dark-to-light edge differs from light-to-dark).
+    cell : float
+        Sigma of the pooling Gaussian, px of the level image.
+    eps : float
+        Normalisation floor, in the units of the gradient (grey levels per px).
+    """
+
+    name: ClassVar[str] = "hog"
+    bins: int = 8
+    cell: float = 2.0
+    eps: float = 2.0
+
+    def channels(self, image_channels: int) -> int:
+        return self.bins
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        gx, gy = _gradients(image, 0.0)
+        h, w = gx.shape
+        theta = np.arange(self.bins) * (2.0 * np.pi / self.bins)
+        u = np.stack([np.cos(theta), np.sin(theta)]).astype(np.float32)     # (2, bins)
+        votes = np.dstack([gx, gy]).reshape(-1, 2) @ u                     # (h*w, bins)
+        np.maximum(votes, 0.0, out=votes)
+        np.multiply(votes, votes, out=votes)
+        votes /= (cv2.magnitude(gx, gy).reshape(-1, 1) + np.float32(1e-3))
+        k1 = 2 * int(np.ceil(2.0 * self.cell)) + 1                          # ±2σ kernels
+        k2 = 2 * int(np.ceil(4.0 * self.cell)) + 1
+        hist = cv2.GaussianBlur(votes.reshape(h, w, self.bins), (k1, k1), self.cell,
+                                borderType=cv2.BORDER_REPLICATE).reshape(h, w, self.bins)
+        energy = cv2.GaussianBlur(np.einsum("ijk,ijk->ij", hist, hist), (k2, k2), 2.0 * self.cell,
+                                  borderType=cv2.BORDER_REPLICATE)
+        hist *= (np.float32(1.0) / (np.sqrt(energy) + np.float32(self.eps)))[..., None]
+        return hist
+
+
+#: ``[fit_aam] features`` name -> extractor class
+FEATURES: dict[str, type[FeatureImage]] = {c.name: c for c in (GreyFeatures, IGOFeatures, HOGFeatures)}
+
+
+def feature_extractor(name: str) -> FeatureImage:
+    """The extractor called ``name`` (``grey``, ``igo`` or ``hog``) with its default settings."""
+    try:
+        return FEATURES[str(name)]()
+    except KeyError:
+        raise ConfigError(f"[fit_aam] features: unknown {name!r} (known: {', '.join(FEATURES)})") from None
