@@ -4,6 +4,7 @@
     emoreact prepare --source pts DIR        # images + iBUG .pts files
     emoreact prepare --source cmu DIR        # CMU Face Images (PGM, no landmarks)
     emoreact prepare --source imm DIR        # IMM face database (.asf, 58 points)
+    emoreact prepare --source pts DIR --augment 4   # + 4 augmented copies per real face
     emoreact prepare video OUT.mp4           # one synthetic person following a level schedule
 """
 
@@ -36,21 +37,26 @@ SHEET = "dataset_contact_sheet.png"
 @click.option("--color/--gray", "color", default=None, help="BGR colour or grey images.")
 @click.option("--cmu-scale", type=click.Choice(["1", "2", "4"]), default=None,
               help="CMU: which scale to import (default the finest present).")
+@click.option("--augment", type=int, default=None, metavar="N",
+              help="With --source pts|imm: add N augmented copies of every real face (mirror, "
+                   "jitter, photometric, expression transfer; [prepare] augment*).")
 @click.option("--force", is_flag=True, help="Rebuild or re-import even if dataset.h5 is current.")
 @click.pass_context
 def prepare(cctx: click.Context, source, subjects, images_per_subject, image_size, color,
-            cmu_scale, force) -> None:
+            cmu_scale, augment, force) -> None:
     """Make <out>/dataset.h5: synthetic faces (default) or import real ones (--source)."""
     if cctx.invoked_subcommand is not None:
-        if source is not None:
-            raise click.UsageError("--source does not apply to 'prepare video'")
+        if source is not None or augment is not None:
+            raise click.UsageError("--source and --augment do not apply to 'prepare video'")
         return
     ctx: RunContext = cctx.obj
     cfg = ctx.stage_config("prepare", {"subjects": subjects, "images_per_subject": images_per_subject,
-                                       "image_size": image_size, "color": color})
+                                       "image_size": image_size, "color": color,
+                                       "augment": augment})
     for key in ("subjects", "images_per_subject", "image_size"):
         if int(cfg[key]) < 1:
             raise ConfigError(f"--{key.replace('_', '-')} must be at least 1, got {cfg[key]}")
+    _check_augment(cfg, None if source is None else source[0])
     out = ctx.path(DATASET)
     if source is not None and (subjects is not None or images_per_subject is not None):
         ctx.warn("--subjects and --per-subject apply to synthetic faces only; ignored with --source")
@@ -60,11 +66,33 @@ def prepare(cctx: click.Context, source, subjects, images_per_subject, image_siz
         _import(ctx, cfg, out, source, cmu_scale, force)
 
 
-def _dataset_keys(cfg: dict) -> dict:
+def _check_augment(cfg: dict, kind: str | None) -> None:
+    """``augment`` (copies per real face) and the ``augment_*`` keys, checked before any work."""
+    from ..pipeline.augment import AugmentSettings
+
+    n = cfg["augment"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ConfigError("--augment (or [prepare] augment) must be a whole number >= 0, "
+                          f"got {n!r}")
+    settings = AugmentSettings.from_config(cfg)
+    if n > 0 and kind not in ("pts", "imm"):
+        what = ("synthetic faces (no --source)" if kind is None
+                else f"--source {kind} (no landmarks)")
+        raise ConfigError(f"--augment (or [prepare] augment) needs landmarked real faces "
+                          f"(--source pts or imm), not {what}")
+    if n > 0 and kind == "imm" and settings.needs_68_points:
+        raise ConfigError("--augment with --source imm (58 points): mirroring and expression "
+                          "transfer need the 68-point iBUG markup; set [prepare] augment_mirror = "
+                          "false and augment_expression_fraction = 0")
+
+
+def _dataset_keys(cfg: dict, augmenting: bool = False) -> dict:
     """The [prepare] keys stored in (and checked against) dataset.h5: all but ``video_*``, which
     shape only `prepare video` — changing them must not make dataset.h5, and every stage after
-    it, stale."""
-    return {k: v for k, v in cfg.items() if not k.startswith("video_")}
+    it, stale — nor ``augment*`` unless real faces are augmented (a synthetic or plain import
+    does not depend on them)."""
+    return {k: v for k, v in cfg.items() if not k.startswith("video_")
+            and (augmenting or not k.startswith("augment"))}
 
 
 def _summary(ds) -> str:
@@ -111,8 +139,10 @@ def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale, force: boo
     from ..pipeline.importers import import_dataset
 
     kind, folder = source
-    config = {"prepare": _dataset_keys(cfg), "source": {"kind": kind, "folder": str(folder),
-                                         "cmu_scale": "" if cmu_scale is None else cmu_scale}}
+    copies = int(cfg["augment"])
+    config = {"prepare": _dataset_keys(cfg, augmenting=copies > 0),
+              "source": {"kind": kind, "folder": str(folder),
+                         "cmu_scale": "" if cmu_scale is None else cmu_scale}}
     files = _source_files(folder)
     sheet = ctx.path(SHEET)
     if not force and files and is_current(out, SCHEMA, config, files, seed=ctx.seed) and \
@@ -122,9 +152,20 @@ def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale, force: boo
         return
     ds = import_dataset(kind, folder, ctx.rng(1), size=int(cfg["image_size"]),
                         color=bool(cfg["color"]), progress=ctx.progress,
-                        cmu_scale=None if cmu_scale is None else int(cmu_scale))
+                        cmu_scale=None if cmu_scale is None else int(cmu_scale),
+                        split=tuple(float(v) for v in cfg["split"]))
+    extra = ""
+    if copies > 0:
+        from ..pipeline.augment import AugmentSettings, augment_faces
+
+        n_real = ds.n
+        ds = augment_faces(ds, copies=copies, rng=ctx.rng(3),
+                           settings=AugmentSettings.from_config(cfg),
+                           progress=lambda it: ctx.progress(it, total=n_real, desc="augment",
+                                                            unit="face"))
+        extra = f"; {n_real} real + {ds.n - n_real} augmented"
     write_dataset(out, ds, config=config, seed=ctx.seed, inputs=files)
-    msg = f"prepare: imported {kind} from {folder} -> {out} ({_summary(ds)})"
+    msg = f"prepare: imported {kind} from {folder} -> {out} ({_summary(ds)}{extra})"
     if int(cfg["contact_sheet"]) > 0:
         sheet = contact_sheet(ds, ctx.path(SHEET), n=int(cfg["contact_sheet"]))
         msg += f" and {sheet}"
@@ -160,7 +201,8 @@ def video(ctx: RunContext, output, schedule, fps, width, height, force) -> None:
         if found != TRUTH_SCHEMA:
             raise InputError(f"{truth}: the truth file of {path.name} would replace it, but it "
                              f"is not a video truth ({found}); choose another OUTPUT name")
-    config = {"prepare": {k: v for k, v in cfg.items()}}
+    cfg = {k: v for k, v in cfg.items() if not k.startswith("augment")}  # real-face keys only
+    config = {"prepare": cfg}
     shipped = [shape_modes_path()]
     if not force and path.is_file() and is_current(truth, TRUTH_SCHEMA, config, shipped,
                                                    seed=ctx.seed):

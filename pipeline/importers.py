@@ -5,7 +5,13 @@
          landmark extent (centred on the landmarks, padded by edge replication), resized to
          ``size`` × ``size``, and its landmarks moved with it. Subjects are unknown in these sets:
          a subject is the file name less a trailing frame/face index (``photo_f00148_face0`` →
-         ``photo``), so faces cut from one photo or one video stay in one split.
+         ``photo``), so faces cut from one photo or one video stay in one split. After that, a
+         trailing run of ``_<digits>`` groups is removed too when the token right before the run
+         starts with an upper-case letter — LFW's ``Name_Surname_0001`` convention, so
+         ``dlibjohns_John_Salley_000179_02159509_face0`` and ``..._000183_02159543_face0`` are
+         one person (``dlibjohns_John_Salley``) — but kept otherwise: ``dlibsrc_2008_001009_face1``
+         → ``dlibsrc_2008_001009`` (one photo), ``ocvcontrib_arnie_30_30_200_200_face0`` →
+         ``ocvcontrib_arnie_30_30_200_200``. See :func:`subject_key`.
 ``cmu``  The CMU Face Images set (Mitchell, *Machine Learning*, ch. 4; used by seed 000):
          ``userid_pose_expression_eyes[_scale].pgm``, poses straight/left/right/up, expressions
          neutral/happy/sad/angry, eyes open/sunglasses, scale absent = 128×120, 2 = 64×60,
@@ -38,7 +44,7 @@ from .dataset import EXPRESSIONS, FaceDataset, subject_split
 from .errors import InputError
 
 __all__ = ["import_dataset", "import_pts", "import_cmu", "import_imm", "read_pts", "read_asf",
-           "IMAGE_SUFFIXES"]
+           "subject_key", "IMAGE_SUFFIXES"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".ppm", ".tif", ".tiff")
 _CMU_SIZES = {1: (120, 128), 2: (60, 64), 4: (30, 32)}  # scale -> (height, width)
@@ -49,8 +55,12 @@ _CMU_NAME = re.compile(r"^(?P<user>[^_]+)_(?P<pose>[a-z]+)_(?P<expr>[a-z]+)_(?P<
 _IMM_NAME = re.compile(r"^(?P<person>\d+)-(?P<type>\d)(?P<gender>[mf])$")
 _IMM_LEVEL = {1: 3.0, 2: 4.0, 3: 3.0, 4: 3.0, 5: 3.0, 6: float("nan")}
 _SUBJECT_SUFFIX = re.compile(r"(_f\d+)?(_face\d+)?$")
+# LFW-style ``..._Surname_0001[_0002...]``: a run of digit groups after a capitalised token
+_NAMED_INDEX = re.compile(r"(?:^|(?<=_))(?P<token>[A-Z][^_]*)(?:_\d+)+$")
 
 Progress = Callable[[Iterable], Iterable]
+#: default train/val/test shares of subjects ([prepare] split)
+SPLIT = (0.7, 0.1, 0.2)
 
 
 def _identity(it: Iterable) -> Iterable:
@@ -178,18 +188,35 @@ def _images_in(folder: Path, suffixes: tuple[str, ...]) -> list[Path]:
     return files
 
 
+def subject_key(stem: str) -> str:
+    """The subject (person) a ``pts`` file name stands for (see the module docstring).
+
+    >>> subject_key("clmvid_cap12_edit_f00148_face0")
+    'clmvid_cap12_edit'
+    >>> subject_key("dlibjohns_John_Salley_000179_02159509_face0")
+    'dlibjohns_John_Salley'
+    >>> subject_key("dlibsrc_2008_001009_face0")
+    'dlibsrc_2008_001009'
+    """
+    key = _SUBJECT_SUFFIX.sub("", stem)
+    named = _NAMED_INDEX.search(key)
+    if named:
+        key = key[:named.start()] + named.group("token")
+    return key or stem
+
+
 def _subject_ids(keys: list[str]) -> np.ndarray:
     lookup = {k: i for i, k in enumerate(sorted(set(keys)))}
     return np.array([lookup[k] for k in keys], dtype=np.int32)
 
 
 def _assemble(images, landmarks, level, label, keys, pose, glasses, box, names, markup, source,
-              rng, attrs) -> FaceDataset:
+              rng, attrs, split=None) -> FaceDataset:
     subject = _subject_ids(keys)
     return FaceDataset(
         images=np.stack(images), landmarks=np.stack(landmarks),
         has_landmarks=np.full(len(images), markup != "none"), level=level, label=label,
-        subject=subject, split=subject_split(subject, rng), pose=pose, glasses=glasses,
+        subject=subject, split=subject_split(subject, rng, tuple(split or SPLIT)), pose=pose, glasses=glasses,
         box=np.stack(box), names=names, markup=markup, source=source, attrs=attrs)
 
 
@@ -198,7 +225,7 @@ def _assemble(images, landmarks, level, label, keys, pose, glasses, box, names, 
 
 def import_pts(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
                color: bool = False, margin: float = 1.6,
-               progress: Progress = _identity) -> FaceDataset:
+               progress: Progress = _identity, split=None) -> FaceDataset:
     """Import a folder of images with iBUG ``.pts`` landmark files (see module docstring)."""
     root = Path(folder)
     files = [p for p in _images_in(root, IMAGE_SUFFIXES) if p.with_suffix(".pts").exists()]
@@ -217,17 +244,17 @@ def import_pts(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
         images.append(crop)
         marks.append(moved)
         boxes.append(box)
-        keys.append(_SUBJECT_SUFFIX.sub("", path.stem))
+        keys.append(subject_key(path.stem))
     n = len(images)
     markup = "ibug68" if n_points == 68 else f"pts{n_points}"
     return _assemble(images, marks, np.full(n, np.nan), np.full(n, -1), keys,
                      np.full((n, 3), np.nan), np.zeros(n), boxes,
                      [str(p.relative_to(root)) for p in files], markup, "pts", rng,
-                     {"folder": str(root), "crop_margin": margin})
+                     {"folder": str(root), "crop_margin": margin}, split)
 
 
 def import_cmu(folder: str | Path, rng: np.random.Generator, *, scale: int | None = None,
-               progress: Progress = _identity) -> FaceDataset:
+               progress: Progress = _identity, split=None) -> FaceDataset:
     """Import the CMU Face Images set (see module docstring)."""
     root = Path(folder)
     found = []
@@ -270,12 +297,13 @@ def import_cmu(folder: str | Path, rng: np.random.Generator, *, scale: int | Non
     return _assemble(images, [np.zeros((0, 2), np.float32)] * n, np.array(level), np.array(label),
                      keys, np.array(pose), np.array(glasses), box, names, "none", "cmu", rng,
                      {"folder": str(root), "scale": chosen, "pose_names": poses,
-                      "level_map": {k: (None if np.isnan(v) else v) for k, v in _CMU_LEVEL.items()}})
+                      "level_map": {k: (None if np.isnan(v) else v) for k, v in _CMU_LEVEL.items()}},
+                     split)
 
 
 def import_imm(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
                color: bool = False, margin: float = 1.6,
-               progress: Progress = _identity) -> FaceDataset:
+               progress: Progress = _identity, split=None) -> FaceDataset:
     """Import the IMM face database (see module docstring)."""
     root = Path(folder)
     if not root.is_dir():
@@ -308,12 +336,12 @@ def import_imm(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
     markup = "imm58" if n_points == 58 else f"asf{n_points}"
     return _assemble(images, marks, np.array(level), np.array(label), keys,
                      np.full((n, 3), np.nan), np.zeros(n), boxes, names, markup, "imm", rng,
-                     {"folder": str(root), "crop_margin": margin})
+                     {"folder": str(root), "crop_margin": margin}, split)
 
 
 def import_dataset(kind: str, folder: str | Path, rng: np.random.Generator, *,
                    size: int = 128, color: bool = False, progress: Progress = _identity,
-                   cmu_scale: int | None = None) -> FaceDataset:
+                   cmu_scale: int | None = None, split=None) -> FaceDataset:
     """Import a real data set: ``kind`` is ``"pts"``, ``"cmu"`` or ``"imm"``.
 
     Parameters
@@ -330,13 +358,16 @@ def import_dataset(kind: str, folder: str | Path, rng: np.random.Generator, *,
         Wraps the file iterable (e.g. a tqdm bar).
     cmu_scale : int, optional
         CMU scale to import (1, 2 or 4); default the finest present.
+    split : (float, float, float), optional
+        Train/val/test shares of subjects (``[prepare] split``; default :data:`SPLIT`); a zero
+        test share holds no subject back (the shipped real-face model trains on all of them).
     """
     if size < 16:
         raise InputError(f"image size must be at least 16 px, got {size}")
     if kind == "pts":
-        return import_pts(folder, rng, size=size, color=color, progress=progress)
+        return import_pts(folder, rng, size=size, color=color, progress=progress, split=split)
     if kind == "cmu":
-        return import_cmu(folder, rng, scale=cmu_scale, progress=progress)
+        return import_cmu(folder, rng, scale=cmu_scale, progress=progress, split=split)
     if kind == "imm":
-        return import_imm(folder, rng, size=size, color=color, progress=progress)
+        return import_imm(folder, rng, size=size, color=color, progress=progress, split=split)
     raise InputError(f"unknown data set kind {kind!r}; expected pts, cmu or imm")

@@ -176,6 +176,11 @@ def test_imports_the_140_real_faces():
     assert ds.n == 140 and ds.landmarks.shape == (140, 68, 2)
     inside = (ds.landmarks >= 0) & (ds.landmarks < 128)
     assert inside.all()
+    # LFW-style names: each of the five "johns" is one subject (all of his chips in one split)
+    for person in ("John_Salley", "John_Savage", "John_Schneider", "John_Shimkus", "John_Simm"):
+        rows = np.array([person in n for n in ds.names])
+        assert rows.sum() == 11 and len(np.unique(ds.subject[rows])) == 1, person
+    assert len(np.unique(ds.subject)) == 24
     for code in range(3):
         others = np.unique(ds.subject[ds.split != code])
         assert not np.intersect1d(np.unique(ds.subject[ds.split == code]), others).size
