@@ -44,6 +44,8 @@ DEFAULTS: dict[str, Any] = {
     "blur_max": 1.2,
     "noise_max": 6.0,
     "light_strength_max": 0.6,
+    "speech_fraction": 0.3,
+    "speech_max": 0.15,
 }
 
 
@@ -56,6 +58,9 @@ def _cfg(cfg: dict | None) -> dict[str, Any]:
         raise ConfigError(f"prepare: image_size must be 32..1024, got {out['image_size']}")
     if not 0.0 <= float(out["other_fraction"]) <= 1.0:
         raise ConfigError(f"prepare: other_fraction must be in [0, 1], got {out['other_fraction']}")
+    if not 0.0 <= float(out["speech_fraction"]) <= 1.0 or not 0.0 <= float(out["speech_max"]) <= 0.4:
+        raise ConfigError(f"prepare: speech_fraction must be in [0, 1] and speech_max in [0, 0.4], "
+                          f"got {out['speech_fraction']}, {out['speech_max']}")
     if not 0.0 <= float(out["max_pose_deg"]) <= 45.0:
         raise ConfigError(f"prepare: max_pose_deg must be in [0, 45], got {out['max_pose_deg']}")
     return out
@@ -109,9 +114,12 @@ def _plan(n: int, rng: np.random.Generator, other_fraction: float):
 
 def render_one(ident: Identity, expression: str | None, value: float, scene: Scene,
                size: tuple[int, int], background: np.ndarray, rng: np.random.Generator,
-               color: bool = False, clean: bool = False):
+               color: bool = False, clean: bool = False,
+               speech: tuple[float, float] = (0.0, 0.0)):
     """Render one image of ``ident``: ``expression`` None means ``value`` is a level 1..5,
-    otherwise ``value`` is that expression's intensity 0..1. Returns (image, landmarks (68, 2))."""
+    otherwise ``value`` is that expression's intensity 0..1; ``speech = (jaw, spread)`` adds a
+    viseme on top of the expression, as a mouth caught mid-word: a jaw drop and a lip spread
+    (> 0, as in "ee") or rounding (< 0, "oo"), IOD units. Returns (image, landmarks (68, 2))."""
     ex = ident.expressiveness
     if expression is None:
         c = level_controls(np.array([value]), ex)
@@ -119,7 +127,10 @@ def render_one(ident: Identity, expression: str | None, value: float, scene: Sce
     else:
         c = expression_controls(expression, np.array([value]), ex)
         happy = value if expression == "happy" else 0.0
-    shape = apply_controls(ident.neutral, {k: float(v[0]) for k, v in c.items()}, ex.asymmetry)
+    controls = {k: float(v[0]) for k, v in c.items()}
+    controls["jaw_drop"] = controls.get("jaw_drop", 0.0) + float(speech[0])
+    controls["corner_out"] = controls.get("corner_out", 0.0) + float(speech[1])
+    shape = apply_controls(ident.neutral, controls, ex.asymmetry)
     return render_face(ident, shape, scene, size, background, rng, color=color, clean=clean,
                        happy=happy)
 
@@ -166,11 +177,21 @@ def render_dataset(cfg: dict | None, rng: np.random.Generator,
     for s in it:
         ident = make_identity(int(seeds[s]), model, float(cfg["glasses_fraction"]))
         srng = np.random.default_rng([int(seeds[s]), 1])
+        # speech: real people talk while they feel, so a share of the faces have the mouth open
+        # by an amount unrelated to the level (else a network learns "open mouth = happy", the
+        # synthetic faces' only reason to open it, and reads every talker as happy); drawn from a
+        # stream of its own so every other draw is unchanged
+        speech_rng = np.random.default_rng([int(seeds[s]), 2])
+        talk = speech_rng.random(per) < float(cfg["speech_fraction"])
+        jaw = np.where(talk, speech_rng.uniform(0.0, float(cfg["speech_max"]), per), 0.0)
+        # the viseme's lip spread/rounding, up to half the jaw range either way
+        spread = np.where(talk, speech_rng.uniform(-0.5, 0.5, per) * float(cfg["speech_max"]), 0.0)
         for j, (expr, value) in enumerate(_plan(per, srng, float(cfg["other_fraction"]))):
             i = s * per + j
             scene = sample_scene(srng, cfg, size)
             bg = draw_background(*size, srng, int(cfg["clutter"]), color)
-            images[i], lms[i] = render_one(ident, expr, value, scene, size, bg, srng, color)
+            images[i], lms[i] = render_one(ident, expr, value, scene, size, bg, srng, color,
+                                           speech=(float(jaw[j]), float(spread[j])))
             if expr is None:
                 level[i] = value
                 label[i] = level_label(value)
