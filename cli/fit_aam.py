@@ -72,12 +72,15 @@ def _plan_override(model, algorithm: str, cfg: dict) -> list[dict] | None:
               help="[fit_aam] algorithm: auto (the plan measured at build time), or poic, aic, "
                    "sdm, sdm+poic — one for all scales or comma-separated per scale.")
 @click.option("--scales", default=None, help="[fit_aam] scales, e.g. 0.5,1.0 (coarse to fine).")
+@click.option("--appearance", "appearance", type=click.Choice(["grey", "igo", "hog"]), default=None,
+              help="[fit_aam] features: the dense feature image the texture is read from "
+                   "(hog fits real faces best; see configs/real_faces.toml).")
 @click.option("--force", is_flag=True, help="Rebuild and refit even if the outputs are current.")
 @click.pass_obj
 def fit_aam_cmd(ctx: RunContext, data_path, model_path, features_path, algorithm, scales,
-                force) -> None:
+                appearance, force) -> None:
     """Build an AAM from dataset.h5's train split and fit it to every face."""
-    over = {"algorithm": algorithm}
+    over = {"algorithm": algorithm, "features": appearance}
     if scales is not None:
         try:
             over["scales"] = [float(v) for v in scales.split(",")]
@@ -122,13 +125,17 @@ def _build(ctx: RunContext, ds, data: Path, aam_path: Path, build_cfg: dict):
         raise InputError(f"{data}: needs at least 3 landmarked training faces to build an AAM, "
                          f"found {train.size}")
     val = ds.indices("val")
-    val = val[ds.has_landmarks[val]]
+    # the plan and the quality threshold are measured on the validation faces as they are, not
+    # on augmented copies of them (prepare --augment)
+    augmented = np.char.find(ds.names[val].astype(str), "#aug") >= 0
+    val = val[ds.has_landmarks[val] & ~augmented]
     model = build_aam(ds.images[train], ds.landmarks[train], build_cfg, ctx.rng(3),
                       val_images=ds.images[val] if val.size else None,
                       val_landmarks=ds.landmarks[val] if val.size else None,
                       progress=lambda it: ctx.progress(it, desc="aam build"),
                       log=(lambda m: None) if ctx.quiet else (lambda m: click.echo(f"  {m}", err=True)))
     model.meta["markup"] = ds.markup
+    model.meta["source"] = ds.source    # react takes a run's AAM by default only if not synthetic
     save_aam(aam_path, model, config={"fit_aam": build_cfg}, seed=ctx.seed, inputs=[data])
     model_figure(model, aam_path.with_name(MODEL_PNG), ctx.rng(4))
     return model

@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "trajectory": ("trajectory:trajectory", "HOAP-3 gesture trajectories verified by inverse dynamics."),
     "react": ("react:react", "React to a video: read the face's emotion and plan both robots."),
     "report": ("report:report", "Write <out>/reproduce/REPORT.md from the run's artefacts."),
+    "models": ("models:models", "The models react uses (run's or shipped); rebuild the shipped ones."),
 }
 
 

@@ -20,22 +20,6 @@ from ._context import RunContext
 SCHEMA = "emoreact.reaction"
 TRUTH_SCHEMA = "emoreact.video_truth"
 
-#: artefact option -> (default file under <out>, the command that makes it)
-MODELS = {
-    "aam": ("aam.h5", "emoreact fit-aam"),
-    "model": ("model.h5", "emoreact train"),
-    "trajectories": ("trajectories.h5", "emoreact trajectory build"),
-    "fk": ("xinren_fk.h5", "emoreact xinren collect && emoreact xinren fit-fk"),
-}
-
-
-def _model_path(ctx: RunContext, key: str, given: str | None) -> Path:
-    name, command = MODELS[key]
-    p = Path(given) if given else ctx.path(name)
-    if not p.is_file():
-        how = f"make it with `{command}`" if not given else f"check --{key}, or make one with `{command}`"
-        raise ArtefactError(f"{p}: missing ({how})")
-    return p
 
 
 def _truth_beside(video: Path, n: int) -> np.ndarray | None:
@@ -54,13 +38,15 @@ def _truth_beside(video: Path, n: int) -> np.ndarray | None:
 @click.command("react")
 @click.argument("video", type=click.Path(path_type=Path))
 @click.option("--aam", "aam_path", type=click.Path(dir_okay=False), default=None,
-              help="AAM artefact (default <out>/aam.h5).")
+              help="AAM artefact (default: <out>/aam.h5 if built from real faces, else the "
+                   "shipped real-face model).")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
-              help="Emotion network (default <out>/model.h5).")
+              help="Emotion network (default <out>/model.h5, else the shipped one).")
 @click.option("--trajectories", "traj_path", type=click.Path(dir_okay=False), default=None,
-              help="HOAP-3 gesture library (default <out>/trajectories.h5).")
+              help="HOAP-3 gesture library (default <out>/trajectories.h5, else the shipped one).")
 @click.option("--fk", "fk_path", type=click.Path(dir_okay=False), default=None,
-              help="XIN-REN forward-kinematics model (default <out>/xinren_fk.h5).")
+              help="XIN-REN forward-kinematics model (default <out>/xinren_fk.h5, else the "
+                   "shipped one).")
 @click.option("--smoothing", type=click.Choice(["kalman", "exponential", "none"]), default=None,
               help="Level filter [react] smoothing.")
 @click.option("--fps", "folder_fps", type=float, default=None,
@@ -110,11 +96,13 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
         raise ConfigError(f"[react] neutral_band / --neutral-band must be [low, high] with "
                           f"1 <= low <= high <= 5, got {nb}")
     from ..pipeline import react as R
+    from ..pipeline.models import resolve_model
 
     info = R.probe_video(video, float(cfg["folder_fps"]))  # bad video: one line, before any work
-    paths = {k: _model_path(ctx, k, g) for k, g in
-             (("aam", aam_path), ("model", model_path), ("trajectories", traj_path),
-              ("fk", fk_path))}
+    resolved = {k: resolve_model(k, out=ctx.path(), given=g) for k, g in
+                (("aam", aam_path), ("model", model_path), ("trajectories", traj_path),
+                 ("fk", fk_path))}
+    paths = {k: r.path for k, r in resolved.items()}
     stem = info.path.name if info.kind == "folder" else info.path.stem
     folder = ctx.path("react", stem)
     out_h5 = folder / "reaction.h5"
@@ -186,7 +174,8 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
                   "baseline_rows": per.baseline_rows,
                   "baseline": ({} if per.baseline is None else
                                {k: float(v) for k, v in zip(per.feature_names, per.baseline)}),
-                  "models": {k: str(p) for k, p in paths.items()}})
+                  "models": {k: str(p) for k, p in paths.items()},
+                  "model_origins": {k: r.origin for k, r in resolved.items()}})
     if truth is not None:
         attrs["truth_mae_smoothed"] = float(np.nanmean(np.abs(smoothed - truth)))
     write_artefact(out_h5, SCHEMA, arrays, attrs=attrs, units=units, config=full_cfg,
@@ -203,6 +192,8 @@ def react(ctx: RunContext, video: Path, aam_path, model_path, traj_path, fk_path
            f"G^D {xin.metrics['G_D']:.1f} %")
     if truth is not None:
         msg += f"; MAE vs truth {attrs['truth_mae_smoothed']:.3f}"
+    msg += "; models: " + ", ".join(f"{k} {r.origin}" + ("" if r.origin == "shipped" else f" ({r.path})")
+                                    for k, r in resolved.items())
     ctx.echo(msg)
 
 

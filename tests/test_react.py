@@ -317,8 +317,10 @@ def test_cli_bad_video_inputs(tmp_path):
 def test_cli_missing_model_names_the_command(tmp_path):
     clip = tmp_path / "clip.mp4"
     _write_video(clip, 3)
-    _one_line_error(_run(["--out", str(tmp_path / "empty_out"), "react", str(clip)]), "aam.h5",
-                    "emoreact fit-aam")
+    _one_line_error(_run(["--out", str(tmp_path / "empty_out"), "react", str(clip),
+                          "--aam", str(tmp_path / "nope.h5")]), "nope.h5", "emoreact fit-aam")
+    _one_line_error(_run(["--out", str(tmp_path / "empty_out"), "react", str(clip),
+                          "--model", str(tmp_path / "nope.h5")]), "nope.h5", "emoreact train")
     assert not (tmp_path / "empty_out" / "react").exists()
 
 
@@ -342,8 +344,8 @@ def tiny_models(tmp_path_factory):
     ]
     for args in steps:
         code, _, err = _run(["--quiet", "--out", str(out), *args])
-        if code != 0:
-            pytest.skip(f"stage {' '.join(args[:2])} not usable yet: {err.strip()[:200]}")
+        if code != 0:  # an upstream stage that breaks fails the tests that need it
+            pytest.fail(f"stage {' '.join(args[:2])} failed: {err.strip()[:200]}")
     return out
 
 
@@ -361,7 +363,7 @@ def test_cli_react_end_to_end(tiny_models):
     from emoreact.pipeline.artefacts import read_artefact
 
     clip = tiny_models / "clip.mp4"
-    code, out, err = _run(["--out", str(tiny_models), "react", str(clip)])
+    code, out, err = _run(["--out", str(tiny_models), "react", str(clip), "--aam", str(tiny_models / "aam.h5")])
     assert code == 0, err
     assert "MAE vs truth" in out and "frames/s" in out
     folder = tiny_models / "react" / "clip"
@@ -426,7 +428,7 @@ def test_cli_react_end_to_end(tiny_models):
     assert len(video) == n and video[0].image.shape[0] >= 480
     assert not list(folder.glob("*.partial*"))
     # unchanged inputs: skipped
-    code, out, _ = _run(["--out", str(tiny_models), "react", str(clip)])
+    code, out, _ = _run(["--out", str(tiny_models), "react", str(clip), "--aam", str(tiny_models / "aam.h5")])
     assert code == 0 and "up to date" in out
 
 

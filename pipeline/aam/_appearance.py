@@ -112,8 +112,8 @@ class HOGFeatures(FeatureImage):
     ``max(0, g·u_b)² / |g|`` = ``|g| cos²`` of its angle to the bin, for angles under 90°: a
     smooth soft binning computed by one matrix product for all bins (no per-pixel scatter). The
     votes are pooled by a Gaussian of ``cell`` px (the cells) and divided by the square root of
-    their energy pooled over ``2 cell`` px (block normalisation) plus ``eps`` (grey levels per
-    px), so that flat regions stay near zero instead of amplifying noise.
+    their energy summed over a square block of about ``8 cell`` px (block normalisation) plus
+    ``eps`` (grey levels per px), so that flat regions stay near zero instead of amplifying noise.
 
     Attributes
     ----------
@@ -136,20 +136,30 @@ class HOGFeatures(FeatureImage):
     def __call__(self, image: np.ndarray) -> np.ndarray:
         gx, gy = _gradients(image, 0.0)
         h, w = gx.shape
-        theta = np.arange(self.bins) * (2.0 * np.pi / self.bins)
-        u = np.stack([np.cos(theta), np.sin(theta)]).astype(np.float32)     # (2, bins)
-        votes = np.dstack([gx, gy]).reshape(-1, 2) @ u                     # (h*w, bins)
+        votes = np.dstack([gx, gy]).reshape(-1, 2) @ _bin_directions(self.bins)  # (h*w, bins)
         np.maximum(votes, 0.0, out=votes)
         np.multiply(votes, votes, out=votes)
-        votes /= (cv2.magnitude(gx, gy).reshape(-1, 1) + np.float32(1e-3))
-        k1 = 2 * int(np.ceil(2.0 * self.cell)) + 1                          # ±2σ kernels
-        k2 = 2 * int(np.ceil(4.0 * self.cell)) + 1
-        hist = cv2.GaussianBlur(votes.reshape(h, w, self.bins), (k1, k1), self.cell,
+        votes *= (np.float32(1.0) / (cv2.magnitude(gx, gy) + np.float32(1e-3))).reshape(-1, 1)
+        k = 2 * int(np.ceil(2.0 * self.cell)) + 1                           # ±2σ kernel
+        hist = cv2.GaussianBlur(votes.reshape(h, w, self.bins), (k, k), self.cell,
                                 borderType=cv2.BORDER_REPLICATE).reshape(h, w, self.bins)
-        energy = cv2.GaussianBlur(np.einsum("ijk,ijk->ij", hist, hist), (k2, k2), 2.0 * self.cell,
-                                  borderType=cv2.BORDER_REPLICATE)
-        hist *= (np.float32(1.0) / (np.sqrt(energy) + np.float32(self.eps)))[..., None]
+        flat = hist.reshape(-1, self.bins)
+        energy = np.einsum("ij,ij->i", flat, flat).reshape(h, w)
+        # block normalisation over a (2k-1)² square around each pixel, as HOG's blocks
+        energy = cv2.boxFilter(energy, -1, (2 * k - 1, 2 * k - 1), borderType=cv2.BORDER_REPLICATE)
+        np.maximum(energy, 0.0, out=energy)              # the box filter's running sums can dip below 0
+        np.sqrt(energy, out=energy)
+        energy += np.float32(self.eps)
+        flat *= (np.float32(1.0) / energy).reshape(-1, 1)
         return hist
+
+
+def _bin_directions(bins: int, _cache: dict = {}) -> np.ndarray:  # noqa: B006 - a constant table
+    """``(2, bins)`` unit vectors of the orientation bins (made once per bin count)."""
+    if bins not in _cache:
+        theta = np.arange(bins) * (2.0 * np.pi / bins)
+        _cache[bins] = np.stack([np.cos(theta), np.sin(theta)]).astype(np.float32)
+    return _cache[bins]
 
 
 #: ``[fit_aam] features`` name -> extractor class

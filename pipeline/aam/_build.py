@@ -17,7 +17,7 @@ from scipy.spatial import Delaunay
 from ..errors import ConfigError, InputError
 from ._appearance import FEATURES, feature_extractor
 from ._detect import DETECTOR_DEFAULTS, detect_faces, init_shape_from_box, learn_box_template, match_box
-from ._fit import (ALGORITHMS, _Level, _to_level, estimated_ms, fit_aam, level_image,
+from ._fit import (ALGORITHMS, _inv2, _Level, _to_level, estimated_ms, fit_aam, level_image,
                    prepare_image, prepare_tables, shape_diagonal)
 from ._metrics import nme
 from ._model import AAM, ScaleModel, normalise_texture
@@ -369,7 +369,7 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
                     im, kx, ky = level_image(img, sm.factor * model.view_diagonal / d0[j])
                     sl = _to_level(cur[j], kx, ky)
                     A, t = lv.align(sl)
-                    Ai = np.linalg.inv(A)
+                    Ai = _inv2(A)
                     tl = _to_level(truth[j], kx, ky)
                     tgt[j] = (((tl - t) @ Ai.T) - ((sl - t) @ Ai.T)).ravel() @ lv.B
                     phi[j, :-1] = lv.sample(extractor(im), sl, lv.sdm_w)
@@ -379,7 +379,7 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
             for j in range(face.size):
                 kx, ky, A, t = sims[j]
                 sl = _to_level(cur[j], kx, ky)
-                frame_s = (sl - t) @ np.linalg.inv(A).T + (lv.B @ dp[j]).reshape(P, 2)
+                frame_s = (sl - t) @ _inv2(A).T + (lv.B @ dp[j]).reshape(P, 2)
                 new, *_ = lv.project(frame_s @ A.T + t, clip)
                 cur[j] = (new + 0.5) / np.array([kx, ky]) - 0.5
             err = np.mean([nme(c, t) for c, t in zip(cur[:2000], truth[:2000])])

@@ -146,6 +146,14 @@ def _composition_tables(s0: np.ndarray, triangles: np.ndarray) -> dict[str, np.n
 # ------------------------------------------------------------------------------ runtime level
 
 
+def _inv2(A: np.ndarray) -> np.ndarray:
+    """Inverse of a 2×2 matrix in closed form (``np.linalg.inv`` costs ~10 µs a call, and a fit
+    inverts a similarity several times per iteration)."""
+    (p, q), (r, u) = A
+    det = p * u - q * r
+    return np.array([[u, -q], [-r, p]]) / det
+
+
 class _Level:
     """Runtime view of one level: contiguous float32 arrays and the per-iteration operations."""
 
@@ -180,24 +188,25 @@ class _Level:
         if "sdm_pixels" in t:
             self.sdm_w = np.ascontiguousarray(sm.frame.weights[t["sdm_pixels"]], dtype=np.float32)
             self.sdm_r = [np.ascontiguousarray(r, dtype=np.float32) for r in t["sdm_r"]]
-        self.s0c = self.s0 - self.s0.mean(0)
+        self.s0m = self.s0.mean(0)
+        self.s0c = self.s0 - self.s0m
         self.s0n = float((self.s0c ** 2).sum())
 
     # shape bookkeeping ---------------------------------------------------------------------
     def align(self, s: np.ndarray) -> tuple[float, float, np.ndarray]:
         """Similarity (a, b, t) taking the frame mean ``s0`` onto ``s``: ``s ≈ [[a,-b],[b,a]] s0 + t``."""
-        mu = s.mean(0)
+        mu = s.sum(axis=0) * (1.0 / s.shape[0])
         d = s - mu
         a = float((self.s0c * d).sum()) / self.s0n
         b = float((self.s0c[:, 0] * d[:, 1] - self.s0c[:, 1] * d[:, 0]).sum()) / self.s0n
         A = np.array([[a, -b], [b, a]])
-        t = mu - A @ self.s0.mean(0)
+        t = mu - A @ self.s0m
         return A, t
 
     def project(self, s: np.ndarray, clip: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Closest model shape: similarity × (s0 + σ P_s b_s) with clipped ``b_s``."""
         A, t = self.align(s)
-        Ai = np.linalg.inv(A)
+        Ai = _inv2(A)
         frame_s = (s - t) @ Ai.T
         b = ((frame_s - self.s0).ravel() @ self.Ps) / self.sigma
         if self.lim is not None:
@@ -212,8 +221,8 @@ class _Level:
         out = cv2.remap(img, pts[:, 0].reshape(1, -1), pts[:, 1].reshape(1, -1),
                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         g = out.reshape(-1)
-        g = g - g.mean()
-        return g / max(float(np.sqrt((g * g).mean())), 1e-6)
+        g = g - np.float32(g.sum() / g.size)
+        return g / max(float(np.sqrt(np.dot(g, g) / g.size)), 1e-6)
 
     def compose(self, s: np.ndarray, dp: np.ndarray) -> np.ndarray:
         """Vertices of ``W(x; p) ∘ W(x; Δp)^{-1}``: current warp applied to ``s0 - BΔp``."""
@@ -274,7 +283,7 @@ class _Level:
         A, t = self.align(s)
         g = self.sample(img, s, self.sdm_w)
         dp = R[:, :-1] @ g + R[:, -1]
-        frame_s = (s - t) @ np.linalg.inv(A).T + (self.B @ dp.astype(np.float64)).reshape(self.P, 2)
+        frame_s = (s - t) @ _inv2(A).T + (self.B @ dp.astype(np.float64)).reshape(self.P, 2)
         return frame_s @ A.T + t
 
     def sdm(self, img, s, clip, stages=None):
@@ -346,7 +355,7 @@ def level_image(img: np.ndarray, k: float) -> tuple[np.ndarray, float, float]:
 #: the feature image of a fit is computed on a crop of the level image around the shape, this
 #: many shape diagonals beyond its box on every side (plus the filters' reach), so that a large
 #: video frame costs no more than a face-sized patch; samples never reach the crop's border
-VIEW_MARGIN = 0.15
+VIEW_MARGIN = 0.1
 
 
 def feature_view(extractor: FeatureImage, im: np.ndarray, s: np.ndarray
