@@ -78,7 +78,7 @@ def shipped_path(key: str) -> Path:
 def _built_from_real_faces(path: Path) -> bool:
     """Whether an ``aam.h5`` was built from a real data set (its ``meta["source"]``)."""
     try:
-        meta = read_header(path).get("meta") or {}
+        meta = read_header(path)["attrs"].get("meta") or {}
     except ArtefactError:
         return True                   # let the loader report what is wrong with it
     if isinstance(meta, str):

@@ -17,6 +17,8 @@ REAL = Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"
 #: the time of writing, the inputs' paths and hashes (the scratch data sets carry their own
 #: creation time), and wall-clock measurements
 VOLATILE_ATTRS = {"created", "inputs", "build_seconds", "ms_median", "seconds", "train_seconds"}
+#: arrays that hold wall-clock measurements
+VOLATILE_ARRAYS = {"curve/time_s", "evaluation/fit_seconds"}
 
 
 def _stable(v):
@@ -80,7 +82,7 @@ def test_react_in_an_empty_folder_uses_the_shipped_models(tmp_path):
 def _compare(a: Path, b: Path) -> None:
     ra, rb = read_artefact(a, None, None), read_artefact(b, None, None)
     assert sorted(ra.arrays) == sorted(rb.arrays), a.name
-    for name in ra.arrays:
+    for name in set(ra.arrays) - VOLATILE_ARRAYS:
         x, y = np.asarray(ra[name]), np.asarray(rb[name])
         assert x.dtype == y.dtype and x.shape == y.shape, (a.name, name)
         assert x.tobytes() == y.tobytes(), f"{a.name}: {name} differs from the shipped file"

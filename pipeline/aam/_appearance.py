@@ -145,13 +145,21 @@ class HOGFeatures(FeatureImage):
                                 borderType=cv2.BORDER_REPLICATE).reshape(h, w, self.bins)
         flat = hist.reshape(-1, self.bins)
         energy = np.einsum("ij,ij->i", flat, flat).reshape(h, w)
-        # block normalisation over a (2k-1)² square around each pixel, as HOG's blocks
-        energy = cv2.boxFilter(energy, -1, (2 * k - 1, 2 * k - 1), borderType=cv2.BORDER_REPLICATE)
-        np.maximum(energy, 0.0, out=energy)              # the box filter's running sums can dip below 0
+        # block normalisation over a (2k-1)² square around each pixel, as HOG's blocks; a
+        # separable FIR filter rather than cv2.boxFilter, whose running sums are restarted per
+        # thread stripe and so round differently with the machine's load (not reproducible)
+        box = _box_kernel(2 * k - 1)
+        energy = cv2.sepFilter2D(energy, -1, box, box, borderType=cv2.BORDER_REPLICATE)
         np.sqrt(energy, out=energy)
         energy += np.float32(self.eps)
         flat *= (np.float32(1.0) / energy).reshape(-1, 1)
         return hist
+
+
+def _box_kernel(size: int, _cache: dict = {}) -> np.ndarray:  # noqa: B006 - a constant table
+    if size not in _cache:
+        _cache[size] = np.full((size, 1), 1.0 / size, dtype=np.float32)
+    return _cache[size]
 
 
 def _bin_directions(bins: int, _cache: dict = {}) -> np.ndarray:  # noqa: B006 - a constant table
