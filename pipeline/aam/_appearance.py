@@ -68,6 +68,14 @@ def _gradients(image: np.ndarray, smooth: float) -> tuple[np.ndarray, np.ndarray
     return gx, gy
 
 
+def _magnitude(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    """``sqrt(gx² + gy²)`` with numpy: cv2.magnitude's result changes in the last bit between
+    calls in one process (seen with OpenCV 5.1), which would make model builds unreproducible."""
+    m = gx * gx
+    m += gy * gy
+    return np.sqrt(m, out=m)
+
+
 @dataclass(frozen=True)
 class GreyFeatures(FeatureImage):
     """The image's own grey (or BGR) values."""
@@ -100,7 +108,7 @@ class IGOFeatures(FeatureImage):
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         gx, gy = _gradients(image, self.smooth)
-        inv = 1.0 / (cv2.magnitude(gx, gy) + np.float32(self.eps))
+        inv = 1.0 / (_magnitude(gx, gy) + np.float32(self.eps))
         return np.dstack([gx * inv, gy * inv])
 
 
@@ -139,7 +147,7 @@ class HOGFeatures(FeatureImage):
         votes = np.dstack([gx, gy]).reshape(-1, 2) @ _bin_directions(self.bins)  # (h*w, bins)
         np.maximum(votes, 0.0, out=votes)
         np.multiply(votes, votes, out=votes)
-        votes *= (np.float32(1.0) / (cv2.magnitude(gx, gy) + np.float32(1e-3))).reshape(-1, 1)
+        votes *= (np.float32(1.0) / (_magnitude(gx, gy) + np.float32(1e-3))).reshape(-1, 1)
         k = 2 * int(np.ceil(2.0 * self.cell)) + 1                           # ±2σ kernel
         hist = cv2.GaussianBlur(votes.reshape(h, w, self.bins), (k, k), self.cell,
                                 borderType=cv2.BORDER_REPLICATE).reshape(h, w, self.bins)
