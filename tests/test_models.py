@@ -16,7 +16,8 @@ REAL = Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"
 #: attributes (at any depth) that legitimately differ between two builds of the same model:
 #: the time of writing, the inputs' paths and hashes (the scratch data sets carry their own
 #: creation time), and wall-clock measurements
-VOLATILE_ATTRS = {"created", "inputs", "build_seconds", "ms_median", "seconds", "train_seconds"}
+VOLATILE_ATTRS = {"created", "inputs", "build_seconds", "ms_median", "seconds", "train_seconds",
+                  "fit_seconds", "final_fit_seconds"}
 #: arrays that hold wall-clock measurements
 VOLATILE_ARRAYS = {"curve/time_s", "evaluation/fit_seconds"}
 
@@ -24,8 +25,12 @@ VOLATILE_ARRAYS = {"curve/time_s", "evaluation/fit_seconds"}
 def _stable(v):
     if isinstance(v, dict):
         return {k: _stable(x) for k, x in v.items() if k not in VOLATILE_ATTRS}
-    if isinstance(v, list):
+    if isinstance(v, (list, tuple)):
         return [_stable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _stable(v.tolist())
+    if isinstance(v, np.generic):
+        return v.item()
     return v
 
 
