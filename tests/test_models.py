@@ -15,9 +15,11 @@ from emoreact.pipeline.models import MODEL_KINDS, resolve_model, shipped_path
 REAL = Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"
 #: attributes (at any depth) that legitimately differ between two builds of the same model:
 #: the time of writing, the inputs' paths and hashes (the scratch data sets carry their own
-#: creation time), and wall-clock measurements
-VOLATILE_ATTRS = {"created", "inputs", "build_seconds", "ms_median", "seconds", "train_seconds",
-                  "fit_seconds", "final_fit_seconds"}
+#: creation time), the checkout's own location (``robot``: the URDF file the library was built
+#: from, for information; its config says ``urdf = ""``, the packaged one) and wall-clock
+#: measurements
+VOLATILE_ATTRS = {"created", "inputs", "robot", "build_seconds", "ms_median", "seconds",
+                  "train_seconds", "fit_seconds", "final_fit_seconds"}
 #: arrays that hold wall-clock measurements
 VOLATILE_ARRAYS = {"curve/time_s", "evaluation/fit_seconds"}
 
