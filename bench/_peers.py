@@ -103,16 +103,21 @@ def ensure_venv(name: str, packages: list[str], probe: str) -> tuple[Path | None
     return py, "ok"
 
 
-def ensure_dlib_model() -> str:
-    if DLIB_MODEL.exists():
+def apt_install(package: str, needed: Path) -> str:
+    """Install Debian's ``package`` unless the file ``needed`` is there: "ok" or why not."""
+    if needed.exists():
         return "ok"
     if shutil.which("apt-get") is None:
-        return f"{DLIB_MODEL} missing and no apt-get to install libdlib-data"
-    for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", "libdlib-data"]):
+        return f"{needed} missing and no apt-get to install {package}"
+    for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", package]):
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode:
             return f"{' '.join(cmd)} failed: {r.stderr.strip()[-300:]}"
-    return "ok" if DLIB_MODEL.exists() else f"libdlib-data installed but {DLIB_MODEL} is absent"
+    return "ok" if needed.exists() else f"{package} installed but {needed} is absent"
+
+
+def ensure_dlib_model() -> str:
+    return apt_install("libdlib-data", DLIB_MODEL)
 
 
 def summary(pred: np.ndarray, truth: np.ndarray, ms: np.ndarray) -> dict:
@@ -142,13 +147,9 @@ def ensure_fast_dsift(py: Path) -> str:
     probe = [str(py), "-c", "from menpo.feature import fast_dsift"]
     if subprocess.run(probe, capture_output=True).returncode == 0:
         return "ok"
-    if not VLFEAT_HEADER.exists():
-        if shutil.which("apt-get") is None:
-            return f"{VLFEAT_HEADER} missing and no apt-get to install libvlfeat-dev"
-        for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", "libvlfeat-dev"]):
-            r = subprocess.run(cmd, capture_output=True, text=True)
-            if r.returncode:
-                return f"{' '.join(cmd)} failed: {r.stderr.strip()[-300:]}"
+    why = apt_install("libvlfeat-dev", VLFEAT_HEADER)
+    if why != "ok":
+        return why
     with tempfile.TemporaryDirectory() as tmp:
         r = subprocess.run([str(py), "-m", "pip", "download", "-q", "--no-deps", "--no-binary", ":all:",
                             "-d", tmp, CYVLFEAT_SDIST], capture_output=True, text=True)

@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..pipeline.aam import (BUILD_DEFAULTS, SCHEMA, build_aam, detect_faces,
+from ..pipeline.aam import (BUILD_DEFAULTS, FEATURES, SCHEMA, build_aam, detect_faces,
                             init_shape_from_box, load_aam, nme, save_aam, shape_features)
 from ..pipeline.aam import fit_aam as _fit_one
 from ..pipeline.aam._figures import model_figure, overlay_figure
@@ -72,7 +72,7 @@ def _plan_override(model, algorithm: str, cfg: dict) -> list[dict] | None:
               help="[fit_aam] algorithm: auto (the plan measured at build time), or poic, aic, "
                    "sdm, sdm+poic — one for all scales or comma-separated per scale.")
 @click.option("--scales", default=None, help="[fit_aam] scales, e.g. 0.5,1.0 (coarse to fine).")
-@click.option("--appearance", "appearance", type=click.Choice(["grey", "igo", "hog"]), default=None,
+@click.option("--appearance", "appearance", type=click.Choice(list(FEATURES)), default=None,
               help="[fit_aam] features: the dense feature image the texture is read from "
                    "(hog fits real faces best; see configs/real_faces.toml).")
 @click.option("--force", is_flag=True, help="Rebuild and refit even if the outputs are current.")
@@ -127,8 +127,9 @@ def _build(ctx: RunContext, ds, data: Path, aam_path: Path, build_cfg: dict):
     val = ds.indices("val")
     # the plan and the quality threshold are measured on the validation faces as they are, not
     # on augmented copies of them (prepare --augment)
-    augmented = np.char.find(ds.names[val].astype(str), "#aug") >= 0
-    val = val[ds.has_landmarks[val] & ~augmented]
+    from ..pipeline.augment import augmented_rows
+
+    val = val[ds.has_landmarks[val] & ~augmented_rows(ds.names[val])]
     model = build_aam(ds.images[train], ds.landmarks[train], build_cfg, ctx.rng(3),
                       val_images=ds.images[val] if val.size else None,
                       val_landmarks=ds.landmarks[val] if val.size else None,

@@ -60,8 +60,16 @@ from .faces import MIRROR, Expressiveness, level_controls, level_label
 from .faces._expression import apply_controls
 from .faces._shape import EYE_L, EYE_R
 
-__all__ = ["AugmentSettings", "augment_faces", "mirror_face", "jitter_face", "transfer_expression",
-           "photometric"]
+__all__ = ["AugmentSettings", "augment_faces", "augmented_rows", "mirror_face", "jitter_face",
+           "transfer_expression", "photometric"]
+
+#: what joins a copy's source name and its operations in ``names`` (``face.png#aug2:mirror``)
+AUG_MARK = "#aug"
+
+
+def augmented_rows(names: np.ndarray) -> np.ndarray:
+    """``(n,)`` bool: which rows of a data set's ``names`` are augmented copies."""
+    return np.char.find(np.asarray(names).astype(str), AUG_MARK) >= 0
 
 #: The level every source face is assumed to show (neutral).
 SOURCE_LEVEL = 3.0
@@ -569,7 +577,7 @@ def augment_faces(ds: FaceDataset, *, copies: int, rng: np.random.Generator,
             pose[j] = p
             lo, hi = pts.min(axis=0), pts.max(axis=0)
             box[j] = (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1])
-            names.append(f"{ds.names[i]}#aug{k}:{'+'.join(ops)}")
+            names.append(f"{ds.names[i]}{AUG_MARK}{k}:{'+'.join(ops)}")
     attrs = dict(ds.attrs)
     attrs["augment"] = {
         "copies": copies, "n_original": ds.n, "n_augmented": n_new, "n_mirrored": n_mirror,

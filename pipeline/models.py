@@ -24,7 +24,6 @@ was built from real landmarked faces (``prepare --source pts|imm``).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,12 +80,7 @@ def _built_from_real_faces(path: Path) -> bool:
         meta = read_header(path)["attrs"].get("meta") or {}
     except ArtefactError:
         return True                   # let the loader report what is wrong with it
-    if isinstance(meta, str):
-        try:
-            meta = json.loads(meta)
-        except ValueError:
-            return True
-    return str(meta.get("source", "synthetic")) != "synthetic"
+    return not isinstance(meta, dict) or str(meta.get("source", "synthetic")) != "synthetic"
 
 
 def resolve_model(key: str, *, out: Path, given: str | Path | None = None) -> ResolvedModel:

@@ -7,6 +7,7 @@ compositional, cascaded linear regression) and fit results (:class:`FitResult`) 
 modules, after menpofit's separation of concerns.
 """
 
+from ._appearance import FEATURES, feature_extractor
 from ._build import BUILD_DEFAULTS, build_aam, init_errors, pca_rows, perturbed_inits
 from ._detect import detect_faces, init_shape_from_box, match_box
 from ._features import FEATURE_NAMES, face_frame, shape_features
@@ -18,9 +19,9 @@ from ._track import AAMTracker
 from ._warp import Frame, build_frame, sample_texture, warp_from_frame
 
 __all__ = [
-    "AAM", "AAMTracker", "ALGORITHMS", "BUILD_DEFAULTS", "FEATURE_NAMES", "FitResult", "Frame",
+    "AAM", "AAMTracker", "ALGORITHMS", "BUILD_DEFAULTS", "FEATURES", "FEATURE_NAMES", "FitResult", "Frame",
     "SCHEMA", "ScaleModel", "align_similarity", "apply_similarity", "build_aam", "build_frame",
-    "detect_faces", "face_frame", "fit_aam", "generalised_procrustes", "init_errors",
+    "detect_faces", "face_frame", "feature_extractor", "fit_aam", "generalised_procrustes", "init_errors",
     "init_shape_from_box", "load_aam", "match_box", "nme", "normalise_texture", "normaliser",
     "pca_rows", "perturbed_inits", "sample_texture", "save_aam", "shape_features",
     "texture_residual", "warp_from_frame",

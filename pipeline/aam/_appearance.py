@@ -25,6 +25,7 @@ the reference frame is one ``cv2.remap`` whatever ``C``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import ClassVar
 
 import cv2
@@ -50,6 +51,11 @@ class FeatureImage:
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         raise NotImplementedError
+
+    def preview(self, texture: np.ndarray) -> np.ndarray:
+        """One displayable value per pixel of a feature texture ``(N, C)`` -> ``(N,)`` (the
+        model figure draws it like a grey texture)."""
+        return texture[:, 0]
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
@@ -141,6 +147,10 @@ class HOGFeatures(FeatureImage):
     def channels(self, image_channels: int) -> int:
         return self.bins
 
+    def preview(self, texture: np.ndarray) -> np.ndarray:
+        """The local edge energy (norm over the bins)."""
+        return np.linalg.norm(texture, axis=1)
+
     def __call__(self, image: np.ndarray) -> np.ndarray:
         gx, gy = _gradients(image, 0.0)
         h, w = gx.shape
@@ -164,18 +174,17 @@ class HOGFeatures(FeatureImage):
         return hist
 
 
-def _box_kernel(size: int, _cache: dict = {}) -> np.ndarray:  # noqa: B006 - a constant table
-    if size not in _cache:
-        _cache[size] = np.full((size, 1), 1.0 / size, dtype=np.float32)
-    return _cache[size]
+@lru_cache(maxsize=8)
+def _box_kernel(size: int) -> np.ndarray:
+    """``(size, 1)`` box filter taps (a constant table, made once per size)."""
+    return np.full((size, 1), 1.0 / size, dtype=np.float32)
 
 
-def _bin_directions(bins: int, _cache: dict = {}) -> np.ndarray:  # noqa: B006 - a constant table
+@lru_cache(maxsize=8)
+def _bin_directions(bins: int) -> np.ndarray:
     """``(2, bins)`` unit vectors of the orientation bins (made once per bin count)."""
-    if bins not in _cache:
-        theta = np.arange(bins) * (2.0 * np.pi / bins)
-        _cache[bins] = np.stack([np.cos(theta), np.sin(theta)]).astype(np.float32)
-    return _cache[bins]
+    theta = np.arange(bins) * (2.0 * np.pi / bins)
+    return np.stack([np.cos(theta), np.sin(theta)]).astype(np.float32)
 
 
 #: ``[fit_aam] features`` name -> extractor class

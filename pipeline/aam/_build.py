@@ -15,7 +15,7 @@ from scipy.linalg import eigh
 from scipy.spatial import Delaunay
 
 from ..errors import ConfigError, InputError
-from ._appearance import FEATURES, feature_extractor
+from ._appearance import feature_extractor
 from ._detect import DETECTOR_DEFAULTS, detect_faces, init_shape_from_box, learn_box_template, match_box
 from ._fit import (ALGORITHMS, _inv2, _Level, _to_level, estimated_ms, fit_aam, level_image,
                    prepare_image, prepare_tables, shape_diagonal)
@@ -27,13 +27,12 @@ from ._warp import build_frame, sample_texture
 __all__ = ["BUILD_DEFAULTS", "build_aam", "init_errors", "perturbed_inits", "pca_rows"]
 
 BUILD_DEFAULTS: dict[str, Any] = {
-    "scales": [0.5, 1.0], "diagonal": 90.0, "colour": False, "features": "grey", "frame_ring": 0.0,
-    "image_diagonal": 0.0,
+    "scales": [0.5, 1.0], "diagonal": 90.0, "colour": False, "features": "grey", "image_diagonal": 0.0,
     "shape_variance": 0.95, "max_shape_modes": 30,
     "texture_variance": 0.95, "max_texture_modes": 120, "appearance_variance": 0.98,
     "shape_clip": 3.0, "tolerance": 0.05,
     "poic_iterations": 20, "aic_iterations": 8,
-    "sdm_stages": 3, "sdm_pixels": 1200, "sdm_sampling": "random", "sdm_perturbations": 12, "sdm_ridge": 0.05,
+    "sdm_stages": 3, "sdm_pixels": 1200, "sdm_perturbations": 12, "sdm_ridge": 0.05,
     "sdm_max_samples": 20000, "sdm_broad_fraction": 0.5, "sdm_spread": [0.06, 5.0, 0.05],
     "candidates": ["poic", "aic", "sdm"], "time_budget_ms": 4.0,
     "select_faces": 100, "residual_quantile": 0.99, "residual_margin": 1.25,
@@ -109,16 +108,11 @@ def _check_config(cfg: dict[str, Any]) -> None:
     for key in ("shape_variance", "texture_variance", "appearance_variance"):
         if not (0 < float(cfg[key]) <= 1):
             raise ConfigError(f"[fit_aam] {key} must be in (0, 1], got {cfg[key]}")
-    if not (0.0 <= float(cfg["frame_ring"]) <= 1.0):
-        raise ConfigError(f"[fit_aam] frame_ring must be in [0, 1], got {cfg['frame_ring']}")
     if not (float(cfg["image_diagonal"]) == 0 or float(cfg["image_diagonal"]) >= 20):
         raise ConfigError(f"[fit_aam] image_diagonal must be 0 (= diagonal) or >= 20 px, got {cfg['image_diagonal']}")
-    if cfg["sdm_sampling"] not in ("random", "landmarks"):
-        raise ConfigError(f"[fit_aam] sdm_sampling must be random or landmarks, got {cfg['sdm_sampling']!r}")
     if float(cfg["diagonal"]) < 20:
         raise ConfigError(f"[fit_aam] diagonal must be >= 20 px, got {cfg['diagonal']}")
-    if cfg["features"] not in FEATURES:
-        raise ConfigError(f"[fit_aam] features must be one of {', '.join(FEATURES)}, got {cfg['features']!r}")
+    feature_extractor(cfg["features"])              # an unknown name is a ConfigError here
     bad = [a for a in cfg["candidates"] if a not in ALGORITHMS]
     if bad or not cfg["candidates"]:
         raise ConfigError(f"[fit_aam] candidates: unknown algorithm(s) {bad} (known: {', '.join(ALGORITHMS)})")
@@ -223,7 +217,7 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
     vdiag = float(cfg["image_diagonal"]) or diag       # resolution the face is seen at
     scales: list[ScaleModel] = []
     for f in cfg["scales"]:
-        frame = build_frame(mean, triangles, diag * f, ring=float(cfg["frame_ring"]))
+        frame = build_frame(mean, triangles, diag * f)
         A, _ = align_similarity(mean, frame.shape)
         sigma = float(np.hypot(A[0, 0], A[1, 0]))
         basis, _ = np.linalg.qr(np.concatenate([_similarity_basis(frame.shape), shape_modes], 1))
@@ -352,7 +346,7 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
     extractor = model.extractor
     for lv, sm in zip(levels, model.scales):
         npx = sm.frame.n_pixels
-        keep = _sdm_pixels(sm.frame, int(cfg["sdm_pixels"]), str(cfg["sdm_sampling"]))
+        keep = np.sort(np.random.default_rng(1234).permutation(npx)[: int(cfg["sdm_pixels"])])
         sm.tables["sdm_pixels"] = keep
         lv.sdm_w = np.ascontiguousarray(sm.frame.weights[keep], dtype=np.float32)
         F = keep.size * channels
@@ -385,22 +379,6 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
             err = np.mean([nme(c, t) for c, t in zip(cur[:2000], truth[:2000])])
             log(f"regression scale {sm.factor:g} stage {_stage + 1}: training NME {err:.4f}")
         sm.tables["sdm_r"] = np.stack(rs)
-
-
-def _sdm_pixels(frame, k: int, sampling: str) -> np.ndarray:
-    """The frame pixels the regressors read (sorted): ``random`` — a fixed random subset;
-    ``landmarks`` — the pixels nearest each landmark, an equal share per landmark (a patch
-    around every point, as local-descriptor regression reads them), remainder at random."""
-    npx = frame.n_pixels
-    if sampling == "random" or k >= npx:
-        return np.sort(np.random.default_rng(1234).permutation(npx)[:k])
-    xy = frame.xy
-    d = np.linalg.norm(xy[:, None, :] - frame.shape[None], axis=2)         # (N, P)
-    per = max(1, k // frame.shape.shape[0])
-    chosen = np.unique(np.argsort(d, axis=0, kind="stable")[:per].ravel())
-    rest = np.setdiff1d(np.arange(npx), chosen)
-    extra = np.random.default_rng(1234).permutation(rest)[: max(0, k - chosen.size)]
-    return np.sort(np.concatenate([chosen, extra]))[:k]
 
 
 def _ridge(phi: np.ndarray, tgt: np.ndarray, ridge: float) -> np.ndarray:

@@ -249,9 +249,9 @@ class AAM:
         pts = pts - pts.mean(0) + np.array([size / 2.0, size / 2.0])
         tex = np.asarray(texture, dtype=np.float64).reshape(sm.frame.n_pixels, self.tex_channels)
         if not self.extractor.identity:
-            # a feature texture is no picture: show its local energy (hog) or its horizontal
-            # gradient component (igo), standardised like a normalised grey texture
-            tex = np.linalg.norm(tex, axis=1) if self.features == "hog" else tex[:, 0]
+            # a feature texture is no picture: the extractor's one-value preview, standardised
+            # like a normalised grey texture
+            tex = self.extractor.preview(tex)
             tex = ((tex - tex.mean()) / max(float(tex.std()), 1e-9))[:, None]
         tex_img = tex * 40.0 + 128.0
         img, _ = warp_from_frame(tex_img if tex_img.shape[1] > 1 else tex_img[:, 0], sm.frame, pts,

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["Frame", "barycentric_tables", "build_frame", "extend_frame_image", "ring_extension",
-           "sample_texture", "warp_from_frame"]
+__all__ = ["Frame", "barycentric_tables", "build_frame", "extend_frame_image", "sample_texture",
+           "warp_from_frame"]
 
 
 def barycentric_tables(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray,
@@ -103,30 +103,8 @@ class Frame:
         return out.reshape((self.height, self.width) + tex.shape[1:])
 
 
-def ring_extension(mean_shape: np.ndarray, ring: float) -> np.ndarray:
-    """The linear map ``E`` (P + R, P) from a shape to the shape plus an outer ring of R points.
-
-    The ring puts a copy of each vertex of the mean shape's convex hull ``ring`` × its distance
-    from the centroid further out: ``r_k = c + (1 + ring)(s_k - c)``, ``c`` the mean of all
-    points. A holistic AAM sees only the inside of the landmarks' hull, so the jaw and brow
-    contour points have texture on one side only; meshing the ring as well lets the texture
-    cover a band beyond the contour, and because the ring is linear in the shape the frame's
-    warp stays a fixed ``(N, P)`` weight matrix of the P landmarks (``weights_ext @ E``).
-    """
-    from scipy.spatial import ConvexHull
-
-    s = np.asarray(mean_shape, dtype=np.float64)
-    P = s.shape[0]
-    hull = ConvexHull(s).vertices
-    E = np.zeros((P + hull.size, P))
-    E[:P] = np.eye(P)
-    E[P + np.arange(hull.size), hull] = 1.0 + ring
-    E[P:] -= ring / P
-    return E
-
-
 def build_frame(mean_shape: np.ndarray, triangles: np.ndarray, diagonal: float,
-                margin: int = 2, ring: float = 0.0) -> Frame:
+                margin: int = 2) -> Frame:
     """The reference frame for a mean shape scaled to a bounding-box ``diagonal`` in pixels.
 
     Parameters
@@ -137,36 +115,20 @@ def build_frame(mean_shape: np.ndarray, triangles: np.ndarray, diagonal: float,
         Delaunay triangles of the mean shape (fixed across scales so every scale shares a mesh).
     diagonal : float
         Bounding-box diagonal of the mean shape in the frame, pixels.
-    ring : float
-        0: the frame is the landmarks' mesh. > 0: it also covers a band beyond the outline, out
-        to ``ring`` × the centroid distance (:func:`ring_extension`); ``triangles`` (used to
-        compose warps and to draw) stay those of the landmarks.
     """
     s = np.asarray(mean_shape, dtype=np.float64)
     lo = s.min(axis=0)
     ext = s.max(axis=0) - lo
-    s = (s - lo) * (diagonal / np.hypot(*ext))
-    if ring > 0:
-        from scipy.spatial import Delaunay
-
-        E = ring_extension(s, ring)
-        se = E @ s
-        s, se = s - se.min(axis=0) + margin, se - se.min(axis=0) + margin
-        mesh = Delaunay(se).simplices.astype(np.int32)
-    else:
-        s = s + margin
-        E, se, mesh = None, s, triangles
-    width = int(np.ceil(se[:, 0].max())) + margin + 1
-    height = int(np.ceil(se[:, 1].max())) + margin + 1
+    s = (s - lo) * (diagonal / np.hypot(*ext)) + margin
+    width = int(np.ceil(s[:, 0].max())) + margin + 1
+    height = int(np.ceil(s[:, 1].max())) + margin + 1
     yy, xx = np.mgrid[0:height, 0:width]
     grid = np.stack([xx.ravel(), yy.ravel()], 1).astype(np.float64)
-    tri, bary = barycentric_tables(grid, se, mesh)
+    tri, bary = barycentric_tables(grid, s, triangles)
     pixels = np.flatnonzero(tri >= 0)
-    weights = np.zeros((pixels.size, se.shape[0]), dtype=np.float64 if E is not None else np.float32)
+    weights = np.zeros((pixels.size, s.shape[0]), dtype=np.float32)
     rows = np.arange(pixels.size)[:, None]
-    weights[rows, mesh[tri[pixels]]] = bary[pixels]
-    if E is not None:
-        weights = (weights @ E).astype(np.float32)
+    weights[rows, triangles[tri[pixels]]] = bary[pixels]
     return Frame(shape=s, height=height, width=width, triangles=np.asarray(triangles, np.int32),
                  pixels=pixels.astype(np.int64), weights=weights)
 
