@@ -52,11 +52,14 @@ models: install
 	$(BIN)/emoreact models build --faces $(FACES) --dest datasets/models
 
 # Speed/accuracy against the peers (menpofit, dlib, scipy, rneaInParallel); peers install into
-# bench/.peers/ on first use. Each script's JSON goes to $(OUT)/bench/, where the report finds it.
+# bench/.peers/ on first use. Each script's JSON goes to $(OUT)/bench/; the report is then rewritten
+# with every bench's ratios.
 bench: install
 	mkdir -p $(OUT)/bench
 	@for b in bench/bench_*.py; do n=$$(basename $$b .py); echo "== $$b -> $(OUT)/bench/$$n.json"; \
-	  $(BIN)/python $$b > $(OUT)/bench/$$n.json.partial && mv $(OUT)/bench/$$n.json.partial $(OUT)/bench/$$n.json || exit 1; done
+	  case $$n in bench_react*) args="--out $(OUT)";; *) args="";; esac; \
+	  $(BIN)/python $$b $$args > $(OUT)/bench/$$n.json.partial && mv $(OUT)/bench/$$n.json.partial $(OUT)/bench/$$n.json || exit 1; done
+	$(BIN)/emoreact --out $(OUT) report
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -57,13 +57,14 @@ def box_for_shape(model, shape: np.ndarray) -> np.ndarray:
     return np.array([x, y, w, w])
 
 
-def evaluate(name: str, ds_train, ds_test, cfg: dict, peers: dict, rng, args) -> dict:
+def evaluate(name: str, ds_train, ds_test, settings, peers: dict, rng, args) -> dict:
     from emoreact.pipeline import aam
 
     tr = ds_train.indices("train")
     va = ds_train.indices("val")
     t0 = time.perf_counter()
-    model = aam.build_aam(ds_train.images[tr], ds_train.landmarks[tr], cfg, np.random.default_rng(3),
+    model = aam.build_aam(ds_train.images[tr], ds_train.landmarks[tr], settings,
+                          np.random.default_rng(3),
                           val_images=ds_train.images[va] if va.size else None,
                           val_landmarks=ds_train.landmarks[va] if va.size else None)
     build_s = time.perf_counter() - t0
@@ -72,8 +73,9 @@ def evaluate(name: str, ds_train, ds_test, cfg: dict, peers: dict, rng, args) ->
     truth = test.landmarks.astype(np.float64)
     # Haar inits, same for all
     boxes, idx_h = [], []
+    detector = model.detector
     for i in idx_all:
-        found = aam.detect_faces(test.images[i], **model.meta["detector"])
+        found = detector(test.images[i])
         j = aam.match_box(found, truth[i])
         if j >= 0:
             boxes.append(found[j])
@@ -89,8 +91,8 @@ def evaluate(name: str, ds_train, ds_test, cfg: dict, peers: dict, rng, args) ->
            "emoreact_plan": [p["algorithm"] for p in model.plan], "methods": {}}
     inits = {"haar": (idx_h, init_h, boxes), "perturbed": (idx_all, init_p, box_p)}
     plans = {"emoreact": None,
-             "emoreact_poic": [{"algorithm": "poic", "iterations": 20}] * len(model.scales),
-             "emoreact_aic": [{"algorithm": "aic", "iterations": 8}] * len(model.scales)}
+             "emoreact_poic": aam.fit_plan(model, settings.replace(algorithm="poic")),
+             "emoreact_aic": aam.fit_plan(model, settings.replace(algorithm="aic"))}
     for mname, plan in plans.items():
         for kind, (idx, ini, _) in inits.items():
             pred = np.zeros((len(idx), model.n_points, 2))
@@ -140,14 +142,13 @@ def evaluate(name: str, ds_train, ds_test, cfg: dict, peers: dict, rng, args) ->
 def build_child(path: str) -> None:
     """Child process: build from a dataset.h5 with the default config; print seconds and peak RSS."""
     from emoreact.pipeline import aam
-    from emoreact.pipeline.config import load_config
     from emoreact.pipeline.dataset import read_dataset
 
     t0 = time.perf_counter()
     ds = read_dataset(path)
     tr, va = ds.indices("train"), ds.indices("val")
     t1 = time.perf_counter()
-    aam.build_aam(ds.images[tr], ds.landmarks[tr], load_config()["fit_aam"], np.random.default_rng(3),
+    aam.build_aam(ds.images[tr], ds.landmarks[tr], aam.FitAAMSettings(), np.random.default_rng(3),
                   val_images=ds.images[va], val_landmarks=ds.landmarks[va])
     t2 = time.perf_counter()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -156,18 +157,19 @@ def build_child(path: str) -> None:
                       "images_mb": round(ds.images.nbytes / 2**20, 1)}))
 
 
-def scaling(cfg_prepare: dict, factor: int) -> dict:
+def scaling(prepare, factor: int) -> dict:
+    """Build time and peak memory for the synthetic set of ``prepare`` (PrepareSettings) and for
+    ``factor`` times its subjects."""
     from emoreact.pipeline.dataset import write_dataset
     from emoreact.pipeline.faces import render_dataset
 
     out = {}
     for mult in (1, factor):
-        c = dict(cfg_prepare)
-        c["subjects"] = int(c["subjects"]) * mult
+        c = prepare.replace(subjects=int(prepare.subjects) * mult)
         path = RESULTS / f"aam_scaling_{mult}x.h5"
         if not path.exists():
-            ds = render_dataset(c, np.random.default_rng(1))
-            write_dataset(path, ds, config={"prepare": c}, seed=0)
+            ds = render_dataset(settings=c, rng=np.random.default_rng(1))
+            write_dataset(path, ds, config={"prepare": c.as_config()}, seed=0)
             del ds
         r = subprocess.run([sys.executable, __file__, "_build", str(path)], capture_output=True, text=True)
         out[f"{mult}x"] = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else \
@@ -186,12 +188,11 @@ def main() -> None:
     ap.add_argument("--no-real", action="store_true")
     args = ap.parse_args()
 
-    from emoreact.pipeline.config import load_config
-    from emoreact.pipeline.faces import render_dataset
+    from emoreact.pipeline.aam import FitAAMSettings
+    from emoreact.pipeline.faces import PrepareSettings, render_dataset
     from emoreact.pipeline.importers import import_dataset
 
-    config = load_config()
-    cfg = config["fit_aam"]
+    settings = FitAAMSettings()                # the [fit_aam] defaults, as `emoreact fit-aam`
     report: dict = {"bench": "aam", "peers": {}}
     peers: dict = {}
     if not args.no_peers:
@@ -209,17 +210,16 @@ def main() -> None:
         for k, v in report["peers"].items():
             if v != "ok":
                 print(f"bench_aam: peer {k} unavailable: {v}", file=sys.stderr)
-    prep = dict(config["prepare"])
-    if args.quick:
-        prep["subjects"] = 10
-    ds = render_dataset(prep, np.random.default_rng(1))
-    report["synthetic"] = evaluate("synthetic", ds, ds.select(ds.indices("test")), cfg, peers,
+    prep = PrepareSettings(subjects=10) if args.quick else PrepareSettings()
+    ds = render_dataset(settings=prep, rng=np.random.default_rng(1))
+    report["synthetic"] = evaluate("synthetic", ds, ds.select(ds.indices("test")), settings, peers,
                                    np.random.default_rng(11), args)
     if not args.no_real:
         if REAL.is_dir():
-            real = import_dataset("pts", REAL, np.random.default_rng(0))
+            real = import_dataset(kind="pts", folder=REAL, settings=PrepareSettings(),
+                                  rng=np.random.default_rng(0))
             held = np.concatenate([real.indices("val"), real.indices("test")])
-            report["real"] = evaluate("real", real, real.select(held), cfg, peers,
+            report["real"] = evaluate("real", real, real.select(held), settings, peers,
                                       np.random.default_rng(12), args)
             report["real"]["note"] = "landmarks are dlib predictions: NME here is agreement with dlib"
         else:

@@ -22,7 +22,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from emoreact.pipeline.faces import render_dataset  # noqa: E402
+from emoreact.pipeline.faces import PrepareSettings, render_dataset  # noqa: E402
+from emoreact.pipeline.streams import stream  # noqa: E402
 
 
 def _matplotlib_faces(landmarks: np.ndarray, size: int) -> float:
@@ -71,14 +72,14 @@ def _corner_offsets(n: int = 40) -> dict:
     minus the stored corner x (positive = the drawn lip reaches beyond the point)."""
     from dataclasses import replace
 
-    from emoreact.pipeline.faces import DEFAULTS, make_identity, render_one, sample_scene
+    from emoreact.pipeline.faces import make_identity, render_one, sample_scene
 
     rng = np.random.default_rng(0)
     errs = []
     for seed in range(n):
         ident = replace(make_identity(100 + seed), glasses=0)
         srng = np.random.default_rng(seed)
-        scene = sample_scene(srng, DEFAULTS, (128, 128))
+        scene = sample_scene(srng, PrepareSettings(), (128, 128))
         scene.pose, scene.sunglasses = rng.uniform(-12, 12, 3), False
         bg = np.zeros((128, 128, 3), np.uint8)
         bg[:] = (0, 255, 0)
@@ -135,21 +136,24 @@ def main() -> None:
     args = ap.parse_args()
     cv2.setNumThreads(1)
     per = 30
-    cfg = {"subjects": max(1, args.n // per), "images_per_subject": per, "image_size": args.size}
-    render_dataset({**cfg, "subjects": 1}, np.random.default_rng(99))  # warm-up (imports, caches)
+    timed = PrepareSettings(subjects=max(1, args.n // per), images_per_subject=per,
+                            image_size=args.size)
+    # warm-up (imports, caches)
+    render_dataset(settings=timed.replace(subjects=1), rng=np.random.default_rng(99))
     t0, c0 = time.perf_counter(), time.process_time()
-    ds = render_dataset(cfg, np.random.default_rng(0))
+    ds = render_dataset(settings=timed, rng=np.random.default_rng(0))
     ours = ds.n / (time.perf_counter() - t0)
     ours_cpu = ds.n / (time.process_time() - c0)
     c0 = time.process_time()
     peer = _matplotlib_faces(ds.landmarks[:200], args.size)
     peer_cpu = 200 / (time.process_time() - c0)
     c0 = time.process_time()
-    col = render_dataset({**cfg, "subjects": max(1, cfg["subjects"] // 3), "color": True},
-                         np.random.default_rng(0))
+    col = render_dataset(settings=timed.replace(subjects=max(1, timed.subjects // 3), color=True),
+                         rng=np.random.default_rng(0))
     col_cpu = col.n / (time.process_time() - c0)
-    default = render_dataset({"subjects": 40, "images_per_subject": 30, "image_size": args.size},
-                             np.random.default_rng([0, 1]))
+    # the `emoreact prepare` data set (seed 0) at this size
+    default = render_dataset(settings=PrepareSettings(image_size=args.size),
+                             rng=stream(0, "prepare.faces"))
     test = default.indices("test")
     rate, ms = _haar_rate(default.images[test], default.box[test])
     all_rate, _ = _haar_rate(default.images, default.box)

@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from emoreact.pipeline import hoap3 as h  # noqa: E402
-from emoreact.pipeline.config import load_config  # noqa: E402
+from emoreact.pipeline.streams import stream  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
@@ -44,15 +44,13 @@ def best_of(fn, repeat: int) -> float:
     return best
 
 
-def library(cfg):
-    model, limits = h.robot_and_limits(cfg)
-    demos = h.demonstrations(cfg, np.random.default_rng([0, 6]))
-    plans = {k: h.plan_from_demonstration(d, model, limits, cfg)[0] for k, d in demos.items()}
-    trajs = h.build_trajectories(model, limits, plans, cfg)
-    return model, limits, plans, trajs
+def library(settings: h.TrajectorySettings) -> h.LibraryBuild:
+    """The default library, built as ``emoreact trajectory build`` builds it (seed 0)."""
+    return h.build_trajectory_library(settings=settings,
+                                      rng=stream(0, "trajectory.demonstrations"))
 
 
-def toppra_peer(plan, limits, model, cfg) -> dict:
+def toppra_peer(plan, limits, robot) -> dict:
     """Minimum time of the same gesture by toppra, run in the peers venv."""
     venv = HERE / ".peers" / "toppra"
     py = venv / "bin" / "python"
@@ -68,7 +66,7 @@ def toppra_peer(plan, limits, model, cfg) -> dict:
         subprocess.run([str(py), "-m", "pip", "install", "-q", "toppra==0.6.*"], check=True)
         (venv / ".ready").write_text("ok\n")
     payload = {"s": plan.s.tolist(), "q": plan.q.tolist(), "vmax": limits.velocity.tolist(),
-               "tmax": limits.torque_peak.tolist(), "urdf": str(model.name)}
+               "tmax": limits.torque_peak.tolist(), "urdf": str(robot.urdf)}
     code = r'''
 import json, sys, time
 import numpy as np, pinocchio as pin, toppra as ta, toppra.constraint as constraint, toppra.algorithm as algo
@@ -99,8 +97,10 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=9)
     ap.add_argument("--toppra", action="store_true", help="also compare retiming with toppra")
     args = ap.parse_args()
-    cfg = load_config()["trajectory"]
-    model, limits, plans, trajs = library(cfg)
+    settings = h.TrajectorySettings()
+    build = library(settings)
+    robot, limits, plans, trajs = build.robot, build.limits, build.plans, build.trajectories
+    model = robot.model
     n = sum(len(t.t) for t in trajs)
     Q = np.concatenate([t.q for t in trajs])
     V = np.concatenate([t.qd for t in trajs])
@@ -108,7 +108,7 @@ def main() -> None:
 
     def emoreact_verify():
         for t in trajs:
-            h.verify_trajectory(model, limits, t)
+            h.verify_trajectory(robot, limits, t)
 
     pool = pin.ModelPool(model, 1)
     Qf, Vf, Af = (np.asfortranarray(x.T) for x in (Q, V, A))
@@ -147,16 +147,16 @@ def main() -> None:
     }
     # retiming example: the happy gesture asked to play in 1 s
     t0 = time.perf_counter()
-    T, tr = h.fastest_duration(model, limits, plans["happy"], float(cfg["rate_hz"]), start=1.0,
-                               tol=float(cfg["retime_tol_s"]))
+    T, tr = h.fastest_duration(robot, limits, plans["happy"], float(settings.rate_hz), start=1.0,
+                               tol=float(settings.retime_tol_s))
     res["retime_happy_from_1s"] = {"bisection_min_time_s": T,
                                    "bisection_seconds": time.perf_counter() - t0,
                                    "binding": [v for v in h.verify_trajectory(
-                                       model, limits, plans["happy"].sample(0.98 * T, 200.0)
+                                       robot, limits, plans["happy"].sample(0.98 * T, 200.0)
                                    ).violations][:2]}
     if args.toppra:
         try:
-            res["retime_happy_from_1s"].update(toppra_peer(plans["happy"], limits, model, cfg))
+            res["retime_happy_from_1s"].update(toppra_peer(plans["happy"], limits, robot))
         except (subprocess.CalledProcessError, OSError) as exc:
             res["retime_happy_from_1s"]["toppra_error"] = str(exc)[:300]
     print(json.dumps(res, indent=1))

@@ -131,33 +131,22 @@ def run_dlib(py: Path, video: Path, mode: str, every: int = 25) -> dict:
 # ---------------------------------------------------------------------------------- emoreact
 
 
-def load_models(out: Path) -> dict:
-    from emoreact.pipeline import aam as A
-    from emoreact.pipeline.emotion import load_emotion_model
-    from emoreact.pipeline.hoap3 import load_library, load_robot
+def load_models(out: Path, *, synthetic: bool):
+    """react's models as ``emoreact react`` finds them; the synthetic video is read by the run's
+    synthetic-built AAM (as ``make reproduce`` does), a real one by the default (real-face) AAM."""
+    from emoreact.pipeline.react import ReactionModels
 
-    lib = load_library(out / "trajectories.h5")
-    return {"aam": A.load_aam(out / "aam.h5"), "net": load_emotion_model(out / "model.h5"),
-            "lib": lib, "robot": load_robot(lib.cfg.get("urdf") or None,
-                                            float(lib.cfg["armature"]))}
+    return ReactionModels.load(out=out, aam=out / "aam.h5" if synthetic else None)
 
 
-def react_cfg() -> dict:
-    from emoreact.pipeline.config import load_config, section
+def run_emoreact(models, video: Path, settings):
+    """``react_video`` itself — the product's code path, trust gate and onset included (no files
+    written); returns the Reaction and its wall time, s."""
+    from emoreact.pipeline.react import react_video
 
-    return section(load_config(), "react")
-
-
-def run_emoreact(models: dict, video: Path, cfg: dict):
-    from emoreact.pipeline import aam as A
-    from emoreact.pipeline import react as R
-
-    from emoreact.pipeline.react import TRACK_KEYS
-
-    tracker = R.GuardedTracker(models["aam"], {k: cfg[k] for k in TRACK_KEYS})
-    per = R.perceive(R.iter_frames(video), tracker, models["net"],
-                     lost_residual=tracker.lost_residual, features_fn=A.shape_features)
-    return per, tracker
+    t0 = time.perf_counter()
+    reaction = react_video(video, models=models, settings=settings.replace(annotate=False))
+    return reaction, time.perf_counter() - t0
 
 
 def features_and_level(models: dict, landmarks: np.ndarray, found: np.ndarray) -> tuple[np.ndarray, float]:
@@ -168,7 +157,7 @@ def features_and_level(models: dict, landmarks: np.ndarray, found: np.ndarray) -
     feats, names = A.shape_features(landmarks.astype(np.float32))
     level = np.full(len(found), np.nan)
     if found.any():
-        level[found] = models["net"].predict(feats[found], list(names))
+        level[found] = models.emotion.predict(feats[found], list(names))
     return level, time.perf_counter() - t0
 
 
@@ -217,40 +206,49 @@ def onset_delays(truth, smoothed, gestures, band, fps) -> dict:
     return rows
 
 
-def accuracy(models: dict, per, truth: np.ndarray, fps: float) -> dict:
+def _gestures(sched, fps: float) -> list[dict]:
+    return [{"kind": g.kind, "start_s": round(g.start / fps, 2), "level": round(g.level, 2),
+             "duration_s": round(g.duration, 2)} for g in sched.gestures]
+
+
+def accuracy(reaction, truth: np.ndarray, settings) -> dict:
+    """The product's reaction against the truth, then the other smoothers and the library's own
+    band on the same perception (ungated: what each filter makes of every reading)."""
     from emoreact.pipeline import react as R
     from emoreact.pipeline.hoap3 import gesture_for_level
 
-    cfg = react_cfg()
-    lib_band = tuple(float(b) for b in models["lib"].cfg["neutral_band"])
-    band = tuple(float(b) for b in cfg["neutral_band"]) if cfg["neutral_band"] else lib_band
-    tcfg = {**models["lib"].cfg, "neutral_band": list(band)}
+    per, fps, models = reaction.perception, reaction.info.fps, reaction.models
+    lib = models.library.settings
+    band = reaction.band
     out = {"frames": per.n_frames, "face_found": float(per.face_found.mean()),
+           "trusted_fraction": round(float(per.trusted_fraction), 4),
+           "react_video": {"smoothed_mae": round(float(reaction.truth_mae), 4)
+                           if reaction.truth is not None else None,
+                           "xcorr_lag_frames": xcorr_lag(reaction.smoothed, truth, int(fps)),
+                           "gestures": _gestures(reaction.schedule, fps),
+                           "onsets": onset_delays(truth, reaction.smoothed,
+                                                  reaction.schedule.gestures, band, fps)},
            "raw_mae": round(float(np.nanmean(np.abs(per.raw_level - truth))), 4),
            "raw_xcorr_lag_frames": xcorr_lag(per.raw_level, truth, int(fps)),
            "smoothers": {}}
-    law = lambda x: gesture_for_level(x, tcfg)  # noqa: E731
+    tset = lib.replace(neutral_band=list(band))
+    law = lambda x: gesture_for_level(x, tset)  # noqa: E731
     for kind in ("kalman", "exponential", "none"):
-        sm = R.smooth_level(per.raw_level, fps, {**cfg, "smoothing": kind})
+        sm = R.smooth_level(per.raw_level, fps, settings.replace(smoothing=kind))
         sched = R.schedule_reactions(sm, per.face_found, fps, law)
         lag = xcorr_lag(sm, truth, int(fps))
         out["smoothers"][kind] = {
             "mae": round(float(np.nanmean(np.abs(sm - truth))), 4),
             "xcorr_lag_frames": lag, "xcorr_lag_s": round(lag / fps, 3),
-            "gestures": [{"kind": g.kind, "start_s": round(g.start / fps, 2),
-                          "level": round(g.level, 2), "duration_s": round(g.duration, 2)}
-                         for g in sched.gestures],
+            "gestures": _gestures(sched, fps),
             "onsets": onset_delays(truth, sm, sched.gestures, band, fps)}
     out["neutral_band"] = list(band)
     # the Kalman reaction with the trajectory library's own (narrower) band
-    lcfg = {**models["lib"].cfg, "neutral_band": list(lib_band)}
-    sm = R.smooth_level(per.raw_level, fps, cfg)
-    sched = R.schedule_reactions(sm, per.face_found, fps, lambda x: gesture_for_level(x, lcfg))
+    lib_band = tuple(float(b) for b in lib.neutral_band)
+    sm = R.smooth_level(per.raw_level, fps, settings)
+    sched = R.schedule_reactions(sm, per.face_found, fps, lambda x: gesture_for_level(x, lib))
     out["kalman_with_library_band"] = {
-        "neutral_band": list(lib_band),
-        "gestures": [{"kind": g.kind, "start_s": round(g.start / fps, 2),
-                      "level": round(g.level, 2), "duration_s": round(g.duration, 2)}
-                     for g in sched.gestures],
+        "neutral_band": list(lib_band), "gestures": _gestures(sched, fps),
         "onsets": onset_delays(truth, sm, sched.gestures, lib_band, fps)}
     return out
 
@@ -286,31 +284,32 @@ def main() -> None:
         print(json.dumps({"bench": "react", "skipped": f"{', '.join(missing)} missing under "
                           f"{out} (run make reproduce first)"}))
         return
-    models = load_models(out)
-    cfg = react_cfg()
-    res: dict = {"bench": "react", "one_core": pinned, "models": str(out)}
-
     from emoreact.pipeline.artefacts import read_artefact
-    from emoreact.pipeline.react import probe_video
+    from emoreact.pipeline.react import ReactSettings, probe_video, smooth_level
+    from emoreact.pipeline.registry import ARTEFACTS
 
+    settings = ReactSettings()
+    res: dict = {"bench": "react", "one_core": pinned, "models": str(out),
+                 "timed": "react_video (perception, trust gate, smoothing, HOAP-3 plan and RNEA "
+                          "verification, XIN-REN series; no files written)"}
     video = Path(args.video) if args.video else out / "synthetic_video.mp4"
     if not video.is_file():
         subprocess.run([sys.executable, "-m", "emoreact.cli.main", "--quiet", "--out", str(out),
                         "prepare", "video", str(video)], check=True)
-    truth = np.asarray(read_artefact(video.with_suffix(".h5"), "emoreact.video_truth", None,
+    truth = np.asarray(read_artefact(video.with_suffix(".h5"), ARTEFACTS["video_truth"],
                                      names=["level"])["level"], dtype=np.float64)
     fps = probe_video(video).fps
-    per, _ = run_emoreact(models, video, cfg)
-    res["synthetic"] = {"video": str(video), **accuracy(models, per, truth[:per.n_frames], fps)}
+    reaction, _ = run_emoreact(load_models(out, synthetic=True), video, settings)
+    per = reaction.perception
+    res["synthetic"] = {"video": str(video), **accuracy(reaction, truth[:per.n_frames], settings)}
 
     py, why = (None, "disabled") if args.no_dlib else ensure_dlib()
     res["dlib"] = why
+    models = load_models(out, synthetic=False)
     if py is not None:
         d = run_dlib(py, video, "detect")
         lv, _ = features_and_level(models, d["landmarks"], d["found"])
-        from emoreact.pipeline import react as R
-
-        sm = R.smooth_level(lv, fps, cfg)
+        sm = smooth_level(lv, fps, settings)
         res["synthetic"]["dlib_pipeline"] = {
             "face_found": float(d["found"].mean()),
             "raw_mae": round(float(np.nanmean(np.abs(lv - truth[:len(lv)]))), 4),
@@ -322,30 +321,31 @@ def main() -> None:
         print(json.dumps(res, indent=1))
         return
     info = probe_video(real)
-    band = tuple(float(b) for b in cfg["neutral_band"]) if cfg["neutral_band"] else \
-        tuple(float(b) for b in models["lib"].cfg["neutral_band"])
-    runs = {"emoreact": [], "dlib_detect": [], "dlib_tracking": []}
+    runs = {"emoreact": [], "emoreact_react_video": [], "dlib_detect": [], "dlib_tracking": []}
     keep = {}
     for _ in range(max(1, args.repeat)):
-        per, tracker = run_emoreact(models, real, cfg)
+        reaction, wall = run_emoreact(models, real, settings)
+        per = reaction.perception
         runs["emoreact"].append(per.n_frames / per.seconds)
-        keep["emoreact"] = (per, tracker)
+        runs["emoreact_react_video"].append(per.n_frames / wall)
+        keep["emoreact"] = reaction
         if py is not None:
             for mode, name in (("detect", "dlib_detect"), ("track", "dlib_tracking")):
                 d = run_dlib(py, real, mode)
                 lv, fsec = features_and_level(models, d["landmarks"], d["found"])
                 runs[name].append(d["frames"] / (d["seconds"] + fsec))
                 keep[name] = (d, lv)
-    per, tracker = keep["emoreact"]
-    from emoreact.pipeline import react as R
-
-    sm = R.smooth_level(per.raw_level, info.fps, cfg)
+    reaction = keep["emoreact"]
+    per, band = reaction.perception, reaction.band
+    kinds = [g.kind for g in reaction.schedule.gestures]
     real_res = {"video": str(real), "frames": per.n_frames, "fps_video": info.fps,
                 "face_found": round(float(per.face_found.mean()), 4),
-                "detector_runs": tracker.detections, "fits_rejected": tracker.rejected,
+                "trusted_fraction": round(float(per.trusted_fraction), 4),
+                "detector_runs": int(per.detected.sum()), "fits_rejected": per.fits_rejected,
                 "fit_residual_median": round(float(np.nanmedian(per.residual)), 4),
+                "gestures": {"sad": kinds.count("sad"), "happy": kinds.count("happy")},
                 "level_raw": trace_summary(per.raw_level.astype(np.float64), band, info.fps),
-                "level_smoothed": trace_summary(sm, band, info.fps)}
+                "level_smoothed": trace_summary(reaction.smoothed, band, info.fps)}
     speed = {k: {"frames_per_s_best": round(max(v), 1), "runs": [round(x, 1) for x in v]}
              for k, v in runs.items() if v}
     speed["real_time_factor_emoreact"] = round(max(runs["emoreact"]) / info.fps, 2)
@@ -356,7 +356,7 @@ def main() -> None:
             d, lv = keep[name]
             both = per.face_found & d["found"]
             real_res[f"{name}_face_found"] = round(float(d["found"].mean()), 4)
-            real_res[f"{name}_level_smoothed"] = trace_summary(R.smooth_level(lv, info.fps, cfg),
+            real_res[f"{name}_level_smoothed"] = trace_summary(smooth_level(lv, info.fps, settings),
                                                                band, info.fps)
             real_res[f"agreement_raw_level_vs_{name}"] = {
                 "mae": round(float(np.mean(np.abs(per.raw_level[both] - lv[both]))), 3),

@@ -223,14 +223,14 @@ def setup_peers(report: dict) -> dict:
 
 
 def run_menpofit(py: Path, feats: list[str], train_images, train_landmarks, test_images, init,
-                 cfg: dict, diagonal: float, caps: dict, tag: str) -> tuple[dict, str | None]:
+                 settings, diagonal: float, caps: dict, tag: str) -> tuple[dict, str | None]:
     worker = write_worker("menpofit_real_worker.py", MENPOFIT_REAL_WORKER)
     io = RESULTS / f"real_faces_{tag}_menpofit_io.npz"
     res_path = RESULTS / f"real_faces_{tag}_menpofit.npz"
     np.savez(io, train_images=train_images, train_landmarks=train_landmarks,
              test_images=test_images, init=init, diagonal=diagonal, features=np.array(feats),
-             n_shape=float(cfg["shape_variance"]), n_appearance=float(cfg["texture_variance"]),
-             max_shape=int(cfg["max_shape_modes"]), max_appearance=int(cfg["max_texture_modes"]))
+             n_shape=float(settings.shape_variance), n_appearance=float(settings.texture_variance),
+             max_shape=int(settings.max_shape_modes), max_appearance=int(settings.max_texture_modes))
     cap_arg = ",".join(f"{f}:{c}" for f, c in caps.items() if c)
     r = subprocess.run([str(py), str(worker), str(io), str(res_path), cap_arg],
                        capture_output=True, text=True)
@@ -323,13 +323,13 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
              pools: dict, base_feat: str, caps: dict) -> dict:
     """One evaluation (a fold or the split): build on ev["train"] (+ ev["val"]), test on ev["test"]."""
     from emoreact.pipeline import aam
-    from emoreact.pipeline.augment import AugmentSettings, augment_faces
+    from emoreact.pipeline.augment import augment_faces
+    from emoreact.pipeline.faces import PrepareSettings
 
-    prep = cfg_all["prepare"]
+    prep = PrepareSettings.from_config(cfg_all["prepare"])
     tr, va, te = ev["train"], ev["val"], ev["test"]
     te = te[np.isfinite(boxes[te, 0])]
-    train_ds = augment_faces(ds.select(tr), copies=int(prep["augment"]), rng=np.random.default_rng(5),
-                             settings=AugmentSettings.from_config(prep))
+    train_ds = augment_faces(ds.select(tr), settings=prep, rng=np.random.default_rng(5))
     info = {"train_faces": int(len(tr)), "train_faces_augmented": int(train_ds.n),
             "train_subjects": int(len(np.unique(ds.subject[tr]))), "val_faces": int(len(va)),
             "val_subjects": int(len(np.unique(ds.subject[va]))), "test_faces": int(len(ev["test"])),
@@ -337,10 +337,11 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
             "emoreact": {}}
     truth = ds.landmarks.astype(np.float64)
     base_model = None
+    fa = aam.FitAAMSettings.from_config(cfg_all["fit_aam"])
     for feat in features:
-        cfg = {**cfg_all["fit_aam"], "features": feat}
         t0 = time.perf_counter()
-        model = aam.build_aam(train_ds.images, train_ds.landmarks, cfg, np.random.default_rng(3),
+        model = aam.build_aam(train_ds.images, train_ds.landmarks, fa.replace(features=feat),
+                              np.random.default_rng(3),
                               val_images=ds.images[va] if len(va) else None,
                               val_landmarks=ds.landmarks[va] if len(va) else None)
         build_s = time.perf_counter() - t0
@@ -363,7 +364,7 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
         init = np.stack([aam.init_shape_from_box(base_model, boxes[i]) for i in te])
         t0 = time.perf_counter()
         res, err = run_menpofit(py, feats, train_ds.images, train_ds.landmarks, ds.images[te], init,
-                                cfg_all["fit_aam"], float(base_model.diagonal), caps, ev["name"])
+                                fa, float(base_model.diagonal), caps, ev["name"])
         if err:
             info.setdefault("peer_errors", {})["menpofit"] = err
             log(f"  {ev['name']} menpofit failed: {err[-200:]}")
@@ -386,15 +387,16 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
 
 def part1(args, features: list[str], cfg_all: dict, peers: dict) -> dict:
     from emoreact.pipeline import aam
+    from emoreact.pipeline.faces import PrepareSettings
     from emoreact.pipeline.importers import import_dataset
 
-    ds = import_dataset("pts", REAL, np.random.default_rng(0), size=128)
-    fa = cfg_all["fit_aam"]
-    det = {"scale_factor": fa["scale_factor"], "min_neighbors": fa["min_neighbors"],
-           "min_size_frac": fa["min_size_frac"]}
+    ds = import_dataset(kind="pts", folder=REAL, settings=PrepareSettings(image_size=128),
+                        rng=np.random.default_rng(0))
+    fa = aam.FitAAMSettings.from_config(cfg_all["fit_aam"])
+    detector = fa.detector
     boxes = np.full((ds.n, 4), np.nan)
     for i in range(ds.n):
-        found = aam.detect_faces(ds.images[i], **det)
+        found = detector(ds.images[i])
         j = aam.match_box(found, ds.landmarks[i])
         if j >= 0:
             boxes[i] = found[j]
@@ -439,10 +441,10 @@ def part1(args, features: list[str], cfg_all: dict, peers: dict) -> dict:
         "config": {"overlay": str(OVERLAY.relative_to(REPO)), "overlay_keys": tomllib.loads(OVERLAY.read_text()),
                    "augment": int(cfg_all["prepare"]["augment"]), "features": features, "default": base},
         "menpofit_settings": {"fitter": "LucasKanadeAAMFitter + WibergInverseCompositional, max_iters=20",
-                              "scales": [0.5, 1.0], "diagonal": fa["diagonal"],
-                              "n_shape": fa["shape_variance"], "n_appearance": fa["texture_variance"],
-                              "max_shape_components": fa["max_shape_modes"],
-                              "max_appearance_components": fa["max_texture_modes"],
+                              "scales": [0.5, 1.0], "diagonal": fa.diagonal,
+                              "n_shape": fa.shape_variance, "n_appearance": fa.texture_variance,
+                              "max_shape_components": fa.max_shape_modes,
+                              "max_appearance_components": fa.max_texture_modes,
                               "init": f"emoreact_{base} box template on the same Haar box",
                               "test_face_caps": caps or "none"},
         "dlib_settings": "shape_predictor_68_face_landmarks.dat from the same Haar box",

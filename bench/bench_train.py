@@ -37,13 +37,13 @@ from scipy.optimize import differential_evolution  # noqa: E402
 
 from emoreact.pipeline.emotion import (  # noqa: E402
     Architecture,
-    DESettings,
     PassBuffers,
     Standardiser,
     augment_T,
     forward,
     initial_population,
     population_loss,
+    TrainSettings,
     run_de,
     teacher_features,
 )
@@ -77,10 +77,11 @@ def main() -> None:
     arch = Architecture(60, (20,), "tanh")
     D = arch.n_weights
     X1T = augment_T(X)
-    settings = DESettings(population=NP, generations=G, F=0.5, CR=0.9, init=(0.3, 1.0),
-                          bound=5.0, patience=0, loss="l1")
+    # the [train] settings run_de reads in `emoreact train`, with these DE keys
+    settings = TrainSettings(de_population=NP, de_generations=G, de_F=0.5, de_CR=0.9,
+                             de_init=(0.3, 1.0), de_bound=5.0, de_patience=0, de_loss="l1").de
     pop0 = initial_population(arch, settings, np.random.default_rng(1))
-    bounds = [(-5.0, 5.0)] * D
+    bounds = [(-settings.bound, settings.bound)] * D
     h = arch.hidden[0]
     a0, b0, _, _ = arch.blocks[0]
     a1, b1, _, _ = arch.blocks[1]
@@ -127,8 +128,9 @@ def main() -> None:
 
     def run_scipy(f, **kw):
         def go() -> dict:
-            r = differential_evolution(f, bounds, strategy="rand1bin", maxiter=G, mutation=0.5,
-                                       recombination=0.9, init=pop0.astype(float),
+            r = differential_evolution(f, bounds, strategy="rand1bin", maxiter=G,
+                                       mutation=settings.F, recombination=settings.CR,
+                                       init=pop0.astype(float),
                                        polish=False, tol=0.0, atol=0.0, seed=2, **kw)
             # vectorized: scipy's nfev counts calls; every call evaluates the whole population.
             nfev = NP * (int(r.nit) + 1) if kw else int(r.nfev)

@@ -17,8 +17,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from emoreact.pipeline.xinren import (SimulatorParams, collect_samples, fit_fk, imitate,  # noqa: E402
-                                      performer_sequences, retarget_68_to_48)
+from emoreact.pipeline.xinren import (XinrenSettings, collect_samples,  # noqa: E402
+                                      fit_fk_model, imitate, performer_sequences,
+                                      retarget_68_to_48)
 
 
 def _timed(fn, repeat=3):
@@ -32,10 +33,10 @@ def _timed(fn, repeat=3):
 
 
 def main() -> None:
-    rng = np.random.default_rng(0)
-    smp = collect_samples(SimulatorParams.from_config(), rng, 10500)
-    c, s, s0, c0 = smp["servo"][:10000], smp["shape"][:10000], smp["s0"], smp["c0"]
-    fk, w_fit, c_fit = _timed(lambda: fit_fk("energy", c, s, s0, c0))
+    smp = collect_samples(settings=XinrenSettings(samples=10500), rng=np.random.default_rng(0))
+    c, s, s0, c0 = smp.fit_arrays()
+    c, s = c[:10000], s[:10000]
+    fk, w_fit, c_fit = _timed(lambda: fit_fk_model("energy", c, s, s0, c0))
 
     def explicit_inverse():
         x = (c - c0) / 255.0
@@ -52,7 +53,8 @@ def main() -> None:
     for solver in ("gn", "lbfgsb", "penalty"):
         use = few if solver == "penalty" else targets
         n = sum(len(t) for t in use)
-        outs, w, cpu = _timed(lambda: [imitate(fk, t, {"solver": solver}) for t in use],
+        st = XinrenSettings(solver=solver)
+        outs, w, cpu = _timed(lambda: [imitate(fk, t, st) for t in use],
                               repeat=1 if solver == "penalty" else 3)
         rows[solver] = {"frames": n, "wall_s": w, "cpu_s": cpu, "frames_per_s_wall": n / w,
                         "frames_per_s_cpu": n / cpu, "servos": np.concatenate(outs)}

@@ -12,9 +12,11 @@ import click
 import numpy as np
 
 from ..pipeline.config import load_config, section
-from ..pipeline.errors import ConfigError
+from ..pipeline.settings import RunSettings, Settings
+from ..pipeline.streams import stream
 
 T = TypeVar("T")
+S = TypeVar("S", bound=Settings)
 
 
 @dataclass
@@ -32,13 +34,9 @@ class RunContext:
     def create(cls, *, quiet: bool, debug: bool, seed: int | None, config_file: str | None,
                out_dir: str | None) -> "RunContext":
         base = load_config(config_file)  # validates the user's file early: one clear line
-        run = base["run"]
-        seed = run["seed"] if seed is None else seed
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            # numpy's SeedSequence takes non-negative integers only
-            raise ConfigError(f"--seed (or [run] seed) must be an integer >= 0, got {seed!r}")
-        return cls(quiet=quiet, debug=debug, seed=seed,
-                   config_file=config_file, out=Path(out_dir if out_dir else run["out"]))
+        run = RunSettings.from_config(base["run"], seed=seed, out=out_dir or None)
+        return cls(quiet=quiet, debug=debug, seed=run.seed, config_file=config_file,
+                   out=Path(run.out))
 
     # -- configuration -----------------------------------------------------------------------
     def config(self, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -53,9 +51,18 @@ class RunContext:
         """One stage's resolved section, with command-line ``overrides`` for that section."""
         return section(self.config({name: dict(overrides or {})}), name)
 
-    def rng(self, *stream: int) -> np.random.Generator:
-        """The run's Generator; ``stream`` keys derive independent, reproducible sub-streams."""
-        return np.random.default_rng([self.seed, *stream])
+    def settings(self, cls: type[S], **options: Any) -> S:
+        """``cls``'s section resolved from the defaults, ``--config`` and ``options`` (None values
+        meaning "option not given"), validated by the settings class."""
+        names = cls.SECTION.split(".")
+        over: dict[str, Any] = dict(options)
+        for name in reversed(names):
+            over = {name: over}
+        return cls.from_config(section(self.config(over), *names))
+
+    def rng(self, name: str) -> np.random.Generator:
+        """The run's random stream ``name`` (see :data:`emoreact.pipeline.streams.STREAMS`)."""
+        return stream(self.seed, name)
 
     # -- paths ---------------------------------------------------------------------------------
     def path(self, *parts: str | Path) -> Path:

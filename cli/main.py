@@ -137,7 +137,7 @@ def _debug(ctx: click.Context) -> bool:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console-script entry point. Exit codes: 0 ok, 1 failure, 2 usage error, 1 on Ctrl-C."""
+    """Console-script entry point. Exit codes: 0 ok, 1 failure, 2 usage error, 130 on Ctrl-C."""
     cli.main(args=argv, prog_name="emoreact")
 
 

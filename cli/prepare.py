@@ -6,6 +6,11 @@
     emoreact prepare --source imm DIR        # IMM face database (.asf, 58 points)
     emoreact prepare --source pts DIR --augment 4   # + 4 augmented copies per real face
     emoreact prepare video OUT.mp4           # one synthetic person following a level schedule
+
+The stage is :func:`emoreact.pipeline.faces.render_dataset`,
+:func:`emoreact.pipeline.importers.import_dataset` and :func:`emoreact.pipeline.faces.render_video`
+with :class:`emoreact.pipeline.faces.PrepareSettings`; these commands parse options, skip work that
+is up to date, and print one line.
 """
 
 from __future__ import annotations
@@ -13,22 +18,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-import numpy as np
 
-from ..pipeline.artefacts import is_current, read_header
-from ..pipeline.dataset import SCHEMA, SPLITS, write_dataset
-from ..pipeline.errors import ArtefactError, ConfigError, InputError
+from ..pipeline.dataset import dataset_is_current
+from ..pipeline.faces import (PrepareSettings, render_dataset, render_video, synthetic_provenance,
+                              video_provenance, video_truth_path)
+from ..pipeline.importers import KINDS, import_dataset, import_provenance
+from ..pipeline.registry import ARTEFACTS
 from ._context import RunContext
-
-DATASET = "dataset.h5"
-SHEET = "dataset_contact_sheet.png"
 
 
 @click.group(invoke_without_command=True)
-@click.option("--source", nargs=2, type=(click.Choice(["pts", "cmu", "imm"]), click.Path()),
-              default=None, metavar="KIND DIR",
-              help="Import a real data set instead: pts (images + iBUG .pts), cmu (CMU Face "
-                   "Images PGMs) or imm (IMM .asf), from folder DIR.")
+@click.option("--source", nargs=2, type=(click.Choice(KINDS), click.Path()), default=None,
+              metavar="KIND DIR", help="Import a real data set instead: pts (images + iBUG .pts), "
+              "cmu (CMU Face Images PGMs) or imm (IMM .asf), from folder DIR.")
 @click.option("--subjects", type=int, default=None, help="Synthetic people [prepare] subjects.")
 @click.option("--per-subject", "images_per_subject", type=int, default=None,
               help="Synthetic images per person [prepare] images_per_subject.")
@@ -50,126 +52,30 @@ def prepare(cctx: click.Context, source, subjects, images_per_subject, image_siz
             raise click.UsageError("--source and --augment do not apply to 'prepare video'")
         return
     ctx: RunContext = cctx.obj
-    cfg = ctx.stage_config("prepare", {"subjects": subjects, "images_per_subject": images_per_subject,
-                                       "image_size": image_size, "color": color,
-                                       "augment": augment})
-    for key in ("subjects", "images_per_subject", "image_size"):
-        if int(cfg[key]) < 1:
-            raise ConfigError(f"--{key.replace('_', '-')} must be at least 1, got {cfg[key]}")
-    _check_augment(cfg, None if source is None else source[0])
-    out = ctx.path(DATASET)
-    if source is not None and (subjects is not None or images_per_subject is not None):
-        ctx.warn("--subjects and --per-subject apply to synthetic faces only; ignored with --source")
-    if source is None:
-        _synthetic(ctx, cfg, out, force)
+    settings = ctx.settings(PrepareSettings, subjects=subjects, image_size=image_size, color=color,
+                            images_per_subject=images_per_subject, augment=augment)
+    kind, folder = source or (None, None)
+    scale = None if cmu_scale is None else int(cmu_scale)
+    if kind is not None and {subjects, images_per_subject} != {None}:
+        ctx.warn("--subjects and --per-subject apply to synthetic faces only; ignored with "
+                 "--source")
+    origin = (synthetic_provenance(settings) if kind is None else
+              import_provenance(kind=kind, folder=folder, settings=settings, cmu_scale=scale))
+    out = ARTEFACTS["dataset"].path(ctx.out)
+    if not force and dataset_is_current(out, origin, seed=ctx.seed, sheet=settings.contact_sheet):
+        ctx.echo(f"prepare: {out} is current (same {'files, ' if kind else ''}config and seed); "
+                 f"use --force to {'re-import' if kind else 'rebuild'}")
+        return
+    if kind is None:
+        ds = render_dataset(settings=settings, rng=ctx.rng("prepare.faces"), progress=ctx.progress)
     else:
-        _import(ctx, cfg, out, source, cmu_scale, force)
-
-
-def _check_augment(cfg: dict, kind: str | None) -> None:
-    """``augment`` (copies per real face) and the ``augment_*`` keys, checked before any work."""
-    from ..pipeline.augment import AugmentSettings
-
-    n = cfg["augment"]
-    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-        raise ConfigError("--augment (or [prepare] augment) must be a whole number >= 0, "
-                          f"got {n!r}")
-    settings = AugmentSettings.from_config(cfg)
-    if n > 0 and kind not in ("pts", "imm"):
-        what = ("synthetic faces (no --source)" if kind is None
-                else f"--source {kind} (no landmarks)")
-        raise ConfigError(f"--augment (or [prepare] augment) needs landmarked real faces "
-                          f"(--source pts or imm), not {what}")
-    if n > 0 and kind == "imm" and settings.needs_68_points:
-        raise ConfigError("--augment with --source imm (58 points): mirroring and expression "
-                          "transfer need the 68-point iBUG markup; set [prepare] augment_mirror = "
-                          "false and augment_expression_fraction = 0")
-
-
-def _dataset_keys(cfg: dict, augmenting: bool = False) -> dict:
-    """The [prepare] keys stored in (and checked against) dataset.h5: all but ``video_*``, which
-    shape only `prepare video` — changing them must not make dataset.h5, and every stage after
-    it, stale — nor ``augment*`` unless real faces are augmented (a synthetic or plain import
-    does not depend on them)."""
-    return {k: v for k, v in cfg.items() if not k.startswith("video_")
-            and (augmenting or not k.startswith("augment"))}
-
-
-def _summary(ds) -> str:
-    counts = [len(np.unique(ds.subject[ds.split == k])) for k in range(len(SPLITS))]
-    h, w = ds.image_size
-    return (f"{ds.n} faces {w}x{h} {'colour' if ds.is_color else 'grey'}, "
-            f"{len(np.unique(ds.subject))} subjects: "
-            + " / ".join(f"{c} {s}" for c, s in zip(counts, SPLITS)))
-
-
-def _synthetic(ctx: RunContext, cfg: dict, out: Path, force: bool) -> None:
-    from ..pipeline.faces import contact_sheet, render_dataset, shape_modes_path
-
-    config = {"prepare": _dataset_keys(cfg)}
-    sheet = ctx.path(SHEET)
-    shipped = [shape_modes_path()]  # rebuilt identity modes make the data set stale
-    if not force and is_current(out, SCHEMA, config, shipped, seed=ctx.seed) and \
-            (sheet.exists() or not int(cfg["contact_sheet"])):
-        ctx.echo(f"prepare: {out} is current (same config and seed); use --force to rebuild")
-        return
-    ds = render_dataset(cfg, ctx.rng(1), progress=ctx.progress)
-    write_dataset(out, ds, config=config, seed=ctx.seed, inputs=shipped)
-    msg = f"prepare: wrote {out} ({_summary(ds)})"
-    if int(cfg["contact_sheet"]) > 0:
-        contact_sheet(ds, sheet, n=int(cfg["contact_sheet"]))
-        msg += f" and {sheet}"
-    ctx.echo(msg)
-
-
-def _source_files(folder: str) -> list[Path]:
-    """Every file an importer may read below ``folder`` (images and landmark files): the
-    dataset's ``inputs``, so a rerun over unchanged files can skip the import."""
-    from ..pipeline.importers import IMAGE_SUFFIXES
-
-    root = Path(folder)
-    if not root.is_dir():
-        return []  # the importer reports the missing folder
-    wanted = set(IMAGE_SUFFIXES) | {".pts", ".asf"}
-    return sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in wanted)
-
-
-def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale, force: bool) -> None:
-    from ..pipeline.faces import contact_sheet
-    from ..pipeline.importers import import_dataset
-
-    kind, folder = source
-    copies = int(cfg["augment"])
-    config = {"prepare": _dataset_keys(cfg, augmenting=copies > 0),
-              "source": {"kind": kind, "folder": str(folder),
-                         "cmu_scale": "" if cmu_scale is None else cmu_scale}}
-    files = _source_files(folder)
-    sheet = ctx.path(SHEET)
-    if not force and files and is_current(out, SCHEMA, config, files, seed=ctx.seed) and \
-            (sheet.exists() or not int(cfg["contact_sheet"])):
-        ctx.echo(f"prepare: {out} is current (same files, config and seed); use --force to "
-                 "re-import")
-        return
-    ds = import_dataset(kind, folder, ctx.rng(1), size=int(cfg["image_size"]),
-                        color=bool(cfg["color"]), progress=ctx.progress,
-                        cmu_scale=None if cmu_scale is None else int(cmu_scale),
-                        split=tuple(float(v) for v in cfg["split"]))
-    extra = ""
-    if copies > 0:
-        from ..pipeline.augment import AugmentSettings, augment_faces
-
-        n_real = ds.n
-        ds = augment_faces(ds, copies=copies, rng=ctx.rng(3),
-                           settings=AugmentSettings.from_config(cfg),
-                           progress=lambda it: ctx.progress(it, total=n_real, desc="augment",
-                                                            unit="face"))
-        extra = f"; {n_real} real + {ds.n - n_real} augmented"
-    write_dataset(out, ds, config=config, seed=ctx.seed, inputs=files)
-    msg = f"prepare: imported {kind} from {folder} -> {out} ({_summary(ds)}{extra})"
-    if int(cfg["contact_sheet"]) > 0:
-        sheet = contact_sheet(ds, ctx.path(SHEET), n=int(cfg["contact_sheet"]))
-        msg += f" and {sheet}"
-    ctx.echo(msg)
+        ds = import_dataset(kind=kind, folder=folder, settings=settings, cmu_scale=scale,
+                            rng=ctx.rng("prepare.faces"), augment_rng=ctx.rng("prepare.augment"),
+                            progress=ctx.progress)
+    written = ds.write(out, seed=ctx.seed, sheet=settings.contact_sheet)
+    done = "wrote" if kind is None else f"imported {kind} from {folder} ->"
+    ctx.echo(f"prepare: {done} {written[0]} ({ds.summary()})"
+             + "".join(f" and {p}" for p in written[1:]))
 
 
 @prepare.command("video")
@@ -184,31 +90,15 @@ def _import(ctx: RunContext, cfg: dict, out: Path, source, cmu_scale, force: boo
 @click.pass_obj
 def video(ctx: RunContext, output, schedule, fps, width, height, force) -> None:
     """Render a synthetic video OUTPUT (mp4) and its per-frame truth (OUTPUT with .h5)."""
-    from ..pipeline.faces import TRUTH_SCHEMA, render_video, shape_modes_path
-
-    cfg = ctx.stage_config("prepare", {"video_schedule": schedule, "video_fps": fps,
-                                       "video_width": width, "video_height": height})
+    settings = ctx.settings(PrepareSettings, video_schedule=schedule, video_fps=fps,
+                            video_width=width, video_height=height)
     path = Path(output)
-    truth = path.with_suffix(".h5")
-    if path.suffix.lower() == ".h5":
-        raise ConfigError(f"{path}: OUTPUT names the video (e.g. .mp4); its truth is written "
-                          "beside it as .h5")
-    if truth.is_file():  # never replace another stage's artefact (e.g. OUTPUT dataset.mp4)
-        try:
-            found = read_header(truth)["schema"]
-        except ArtefactError as exc:
-            found = str(exc)
-        if found != TRUTH_SCHEMA:
-            raise InputError(f"{truth}: the truth file of {path.name} would replace it, but it "
-                             f"is not a video truth ({found}); choose another OUTPUT name")
-    cfg = {k: v for k, v in cfg.items() if not k.startswith("augment")}  # real-face keys only
-    config = {"prepare": cfg}
-    shipped = [shape_modes_path()]
-    if not force and path.is_file() and is_current(truth, TRUTH_SCHEMA, config, shipped,
-                                                   seed=ctx.seed):
+    truth = video_truth_path(path)  # refuses an .h5 OUTPUT, or a truth name another artefact has
+    if not force and path.is_file() and \
+            video_provenance(settings).is_current(truth, ARTEFACTS["video_truth"], seed=ctx.seed):
         ctx.echo(f"prepare video: {path} is current (same config and seed); use --force to rebuild")
         return
-    res = render_video(path, cfg, ctx.rng(2), truth_path=truth, seed=ctx.seed,
-                       progress=ctx.progress, inputs=shipped)
-    ctx.echo(f"prepare video: wrote {res['video']} ({res['n_frames']} frames at {res['fps']:g} fps, "
-             f"levels {res['level'].min():.1f}..{res['level'].max():.1f}) and truth {res['truth']}")
+    clip = render_video(path=path, settings=settings, rng=ctx.rng("prepare.video"),
+                        progress=ctx.progress)
+    truth = clip.write(truth, seed=ctx.seed)
+    ctx.echo(f"prepare video: wrote {clip.path} ({clip.summary()}) and truth {truth}")

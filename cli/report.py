@@ -1,14 +1,13 @@
-"""``emoreact report``: the run's REPORT.md with the seeds' tables beside ours."""
+"""``emoreact report``: the run's REPORT.md with the seeds' tables beside ours
+(:func:`emoreact.pipeline.report.report_run`)."""
 
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import click
 
-from ..pipeline.report import build_report
 from ._context import RunContext
 
 
@@ -20,14 +19,9 @@ from ._context import RunContext
 @click.pass_obj
 def report(ctx: RunContext, started: float | None, started_file: str | None) -> None:
     """Write <out>/reproduce/REPORT.md from the artefacts under <out> (nothing is re-run)."""
+    from ..pipeline.report import report_run
+
     if started is None and started_file and Path(started_file).is_file():
         started = os.path.getmtime(started_file)
-    folder = ctx.path("reproduce")
-    folder.mkdir(parents=True, exist_ok=True)
-    text = build_report(ctx.out, folder, started=started)
-    target = folder / "REPORT.md"
-    partial = target.with_name(target.name + ".partial")
-    partial.write_text(text, encoding="utf-8")
-    os.replace(partial, target)
-    ctx.echo(f"report: wrote {target} ({len(text.splitlines())} lines, "
-             f"{time.strftime('%H:%M:%S')})")
+    result = report_run(out=ctx.out, folder=ctx.path("reproduce"), started=started)
+    ctx.echo(result.summary(result.write()))

@@ -1,7 +1,11 @@
-"""emoreact's library: one module (or small package) per stage, pure functions over numpy arrays.
+"""emoreact's library: one module (or small package) per stage.
 
-No click and no printing here; the CLI in :mod:`emoreact.cli` parses options, loads config,
-calls these functions and writes artefacts through :mod:`emoreact.pipeline.artefacts`.
+Each stage is a keyword-only function from inputs and typed settings (:mod:`.settings`, one
+frozen dataclass per config section) to a result object that writes its own artefact (through
+:mod:`.artefacts`, with the kind from :mod:`.registry`); random draws come from the named
+streams of :mod:`.streams`. No click and no printing here: the CLI in :mod:`emoreact.cli` turns
+options into settings, calls the stage and prints its summary line; ``import emoreact`` is the
+public API over the same functions.
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version

@@ -1,6 +1,7 @@
 """The one module that reads and writes emoreact's HDF5 artefacts.
 
-Every artefact is an HDF5 file with these root attributes (DESIGN.md, "Artefacts"):
+Every artefact is an HDF5 file with these root attributes (the kinds, their files, schemas and
+making commands are listed in :mod:`.registry` and the README's "Architecture" section):
 
 ``schema``          e.g. ``"emoreact.dataset"``
 ``schema_version``  int; readers refuse other versions
@@ -33,10 +34,16 @@ import numpy as np
 
 from .config import dumps_toml
 from .errors import ArtefactError
+from .registry import ARTEFACTS, ArtefactKind
 
 __all__ = [
+    "ARTEFACTS",
+    "VOLATILE_ARRAYS",
+    "VOLATILE_ATTRS",
     "Artefact",
+    "ArtefactKind",
     "ArtefactReader",
+    "artefact_differences",
     "file_sha256",
     "input_record",
     "is_current",
@@ -49,6 +56,16 @@ __all__ = [
 _ROOT_KEYS = ("schema", "schema_version", "emoreact_version", "created", "config", "seed", "inputs")
 _JSON_PREFIX = "json:"
 _STR = h5py.string_dtype("utf-8")
+
+
+Schema = str | ArtefactKind  # a registry entry (preferred) or a bare schema name
+
+
+def _schema(schema: Schema | None, version: int | None) -> tuple[str | None, int | None]:
+    """``(schema name, version)`` from a registry entry (its version wins) or a bare name."""
+    if isinstance(schema, ArtefactKind):
+        return schema.schema, schema.version
+    return schema, version
 
 
 def file_sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
@@ -185,7 +202,7 @@ def _dataset_options(arr: np.ndarray, compress: bool | None) -> dict[str, Any]:
 
 def write_artefact(
     path: str | os.PathLike,
-    schema: str,
+    schema: Schema,
     arrays: Mapping[str, Any],
     *,
     schema_version: int = 1,
@@ -203,8 +220,9 @@ def write_artefact(
     ----------
     path : path-like
         Destination ``.h5`` file; its folder is created.
-    schema : str
-        e.g. ``"emoreact.dataset"``.
+    schema : ArtefactKind or str
+        The registry entry (``ARTEFACTS["dataset"]``: its schema and version are written), or a
+        bare schema name such as ``"emoreact.dataset"`` with ``schema_version``.
     arrays : mapping of str to array-like
         Datasets by ``/``-separated name. Lists of ``str`` become UTF-8 string datasets.
     schema_version : int
@@ -227,6 +245,7 @@ def write_artefact(
     Path
         The final path.
     """
+    schema, schema_version = _schema(schema, schema_version)
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
     partial = final.with_name(final.name + ".partial")
@@ -271,8 +290,10 @@ def write_artefact(
 # ------------------------------------------------------------------------------------------ read
 
 
-def _open(path: Path) -> h5py.File:
+def _open(path: Path, kind: Schema | None = None) -> h5py.File:
     if not path.exists():
+        if isinstance(kind, ArtefactKind):
+            raise ArtefactError(kind.missing(path))
         raise ArtefactError(f"{path}: no such artefact")
     try:
         return h5py.File(path, "r")
@@ -324,18 +345,20 @@ def _walk(f: h5py.File) -> list[str]:
     return names
 
 
-def read_header(path: str | os.PathLike, schema: str | None = None,
+def read_header(path: str | os.PathLike, schema: Schema | None = None,
                 schema_version: int | None = None) -> dict[str, Any]:
     """Root attributes of an artefact without loading its arrays (checks schema if given)."""
     p = Path(path)
-    with _open(p) as f:
+    kind = schema
+    schema, schema_version = _schema(schema, schema_version)
+    with _open(p, kind) as f:
         _check_schema(p, f, schema, schema_version)
         return _header(p, f)
 
 
 def read_artefact(
     path: str | os.PathLike,
-    schema: str | None,
+    schema: Schema | None,
     schema_version: int | None = 1,
     *,
     names: Iterable[str] | None = None,
@@ -345,10 +368,11 @@ def read_artefact(
     Parameters
     ----------
     path : path-like
-    schema : str or None
-        Expected ``schema``; None accepts any (for inspection tools).
+    schema : ArtefactKind, str or None
+        Expected kind (its schema and version; a missing file's error names the command that
+        makes it) or bare ``schema`` name; None accepts any (for inspection tools).
     schema_version : int or None
-        Expected version; None accepts any.
+        Expected version with a bare name; None accepts any.
     names : iterable of str, optional
         Load only these datasets (default: all).
 
@@ -358,7 +382,9 @@ def read_artefact(
         Missing file, not HDF5, wrong schema or version (the message names file, expected, found).
     """
     p = Path(path)
-    with _open(p) as f:
+    kind = schema
+    schema, schema_version = _schema(schema, schema_version)
+    with _open(p, kind) as f:
         _check_schema(p, f, schema, schema_version)
         head = _header(p, f)
         wanted = _walk(f) if names is None else list(names)
@@ -410,12 +436,14 @@ class ArtefactReader:
 
 
 class _ReaderContext:
-    def __init__(self, path: Path, schema: str | None, schema_version: int | None):
-        self._path, self._schema, self._version = path, schema, schema_version
+    def __init__(self, path: Path, schema: Schema | None, schema_version: int | None):
+        self._kind = schema
+        self._path = path
+        self._schema, self._version = _schema(schema, schema_version)
         self._f: h5py.File | None = None
 
     def __enter__(self) -> ArtefactReader:
-        self._f = _open(self._path)
+        self._f = _open(self._path, self._kind)
         try:
             _check_schema(self._path, self._f, self._schema, self._version)
         except BaseException:
@@ -428,7 +456,7 @@ class _ReaderContext:
             self._f.close()
 
 
-def open_artefact(path: str | os.PathLike, schema: str | None,
+def open_artefact(path: str | os.PathLike, schema: Schema | None,
                   schema_version: int | None = 1) -> _ReaderContext:
     """Open an artefact for lazy reads: ``with open_artefact(p, "emoreact.dataset") as art: ...``."""
     return _ReaderContext(Path(path), schema, schema_version)
@@ -436,7 +464,7 @@ def open_artefact(path: str | os.PathLike, schema: str | None,
 
 def is_current(
     path: str | os.PathLike,
-    schema: str,
+    schema: Schema,
     config: Mapping[str, Any] | str,
     inputs: Iterable[str | os.PathLike] = (),
     seed: int | None = None,
@@ -447,6 +475,7 @@ def is_current(
     p = Path(path)
     if not p.is_file():
         return False
+    schema, schema_version = _schema(schema, schema_version)
     try:
         head = read_header(p, schema, schema_version)
     except ArtefactError:
@@ -459,3 +488,55 @@ def is_current(
     except ArtefactError:
         return False
     return [r.get("sha256") for r in head["inputs"]] == [w["sha256"] for w in wanted]
+
+
+# ------------------------------------------------------------------------------------ comparison
+
+#: root/stage attributes that hold wall-clock times, dates or machine paths: the only fields two
+#: runs with the same inputs, config and seed may differ in
+VOLATILE_ATTRS = frozenset({"created", "inputs", "robot", "build_seconds", "ms_median", "seconds",
+                            "train_seconds", "fit_seconds", "final_fit_seconds",
+                            "perception_seconds", "perception_fps", "plan_seconds", "frames_per_s",
+                            "video", "models"})
+#: arrays that hold wall-clock measurements (features.h5's per-face fit and detection times, the
+#: training curve's clock, the FK study's fit times)
+VOLATILE_ARRAYS = frozenset({"time_ms", "detect_ms", "curve/time_s", "evaluation/fit_seconds"})
+
+
+def _stable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _stable(x) for k, x in v.items() if k not in VOLATILE_ATTRS}
+    if isinstance(v, (list, tuple)):
+        return [_stable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _stable(v.tolist())
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def artefact_differences(a: str | os.PathLike, b: str | os.PathLike) -> list[str]:
+    """What differs between two artefacts, bit for bit, apart from the volatile fields
+    (:data:`VOLATILE_ATTRS`, :data:`VOLATILE_ARRAYS`); an empty list means identical.
+
+    Every array is compared by dtype, shape and bytes; every root attribute (the stored config
+    text included) by value.
+    """
+    ra, rb = read_artefact(a, None, None), read_artefact(b, None, None)
+    out: list[str] = []
+    for name in sorted((set(ra.arrays) | set(rb.arrays)) - VOLATILE_ARRAYS):
+        if name not in ra.arrays or name not in rb.arrays:
+            out.append(f"array {name}: only in {'b' if name not in ra.arrays else 'a'}")
+            continue
+        x, y = np.asarray(ra[name]), np.asarray(rb[name])
+        if x.dtype != y.dtype or x.shape != y.shape:
+            out.append(f"array {name}: {x.dtype}{x.shape} vs {y.dtype}{y.shape}")
+        elif x.tobytes() != y.tobytes():
+            out.append(f"array {name}: values differ")
+    ha, hb = read_header(a), read_header(b)
+    for key in sorted(set(ha) | set(hb)):
+        if key in VOLATILE_ATTRS:
+            continue
+        if _stable(ha.get(key)) != _stable(hb.get(key)):
+            out.append(f"attribute {key} differs")
+    return out

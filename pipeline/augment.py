@@ -1,6 +1,6 @@
 """Augmentation of imported real landmarked faces: many training faces from few real ones.
 
-:func:`augment_faces` appends ``copies`` augmented rows per face of a
+:func:`augment_faces` appends ``[prepare] augment`` augmented rows per face of a
 :class:`~emoreact.pipeline.dataset.FaceDataset` (the originals stay, unchanged, as the first rows).
 Each augmented row is derived from one source face and keeps that face's ``subject`` and
 ``split``, so the splits stay subject-disjoint. Its image has the source's size and its landmarks
@@ -46,9 +46,8 @@ imports); with it, ``level`` is the target level and ``label`` its class (sad < 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import asdict, dataclass, replace
-from typing import Any
+from collections.abc import Callable, Iterable
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -56,10 +55,12 @@ from scipy.spatial import Delaunay
 
 from .dataset import FaceDataset
 from .errors import ConfigError, InputError
-from .faces import MIRROR, Expressiveness, level_controls, level_label
+from .faces import (MIRROR, AugmentSettings, Expressiveness, PrepareSettings, level_controls,
+                    level_label)
 from .faces._expression import apply_controls
 from .faces._shape import EYE_L, EYE_R
 
+# AugmentSettings is defined with PrepareSettings (:mod:`.faces`), of which it is a view
 __all__ = ["AugmentSettings", "augment_faces", "augmented_rows", "mirror_face", "jitter_face",
            "transfer_expression", "photometric"]
 
@@ -78,98 +79,8 @@ RING_FACTOR = 1.3
 _RING_POINTS = 24
 _JITTER_CLIP = 2.0  # draws clipped at this many sd
 
-Progress = Callable[[Iterable], Iterable]
-
-
-@dataclass(frozen=True)
-class AugmentSettings:
-    """How :func:`augment_faces` augments; the ``[prepare] augment_*`` keys (no defaults here:
-    they live in ``configs/default.toml``).
-
-    Attributes
-    ----------
-    mirror : bool
-        Flip half the copies left-right (needs the 68-point iBUG markup).
-    jitter : (float, float, float)
-        Similarity jitter sd: log-scale, rotation in degrees, shift as a fraction of the face size.
-    photometric : bool
-        Random gamma, contrast/brightness, blur, noise and JPEG re-encoding.
-    levels : tuple of float
-        Expression-transfer target levels, each in [1, 5].
-    expression_fraction : float
-        Share of copies warped to one of ``levels`` (needs 68 points), in [0, 1].
-    """
-
-    mirror: bool
-    jitter: tuple[float, float, float]
-    photometric: bool
-    levels: tuple[float, ...]
-    expression_fraction: float
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.mirror, bool):
-            raise ConfigError(f"prepare: augment_mirror must be true or false, got {self.mirror!r}")
-        if not isinstance(self.photometric, bool):
-            raise ConfigError("prepare: augment_photometric must be true or false, got "
-                              f"{self.photometric!r}")
-        jitter = _numbers(self.jitter, "augment_jitter")
-        if len(jitter) != 3 or any(v < 0 for v in jitter) or jitter[0] > 0.5 or \
-                jitter[1] > 45 or jitter[2] > 0.5:
-            raise ConfigError("prepare: augment_jitter must be three sd >= 0 [log-scale <= 0.5, "
-                              "rotation deg <= 45, shift fraction <= 0.5], got "
-                              f"{list(self.jitter)}")
-        levels = _numbers(self.levels, "augment_levels")
-        if any(not 1.0 <= v <= 5.0 for v in levels):
-            raise ConfigError("prepare: augment_levels must lie in [1, 5], got "
-                              f"{list(self.levels)}")
-        fraction = _numbers([self.expression_fraction], "augment_expression_fraction")[0]
-        if not 0.0 <= fraction <= 1.0:
-            raise ConfigError("prepare: augment_expression_fraction must be in [0, 1], got "
-                              f"{self.expression_fraction!r}")
-        if fraction > 0 and not levels:
-            raise ConfigError("prepare: augment_levels is empty but augment_expression_fraction "
-                              f"is {fraction}; give target levels or set the fraction to 0")
-        object.__setattr__(self, "jitter", tuple(jitter))
-        object.__setattr__(self, "levels", tuple(levels))
-        object.__setattr__(self, "expression_fraction", fraction)
-
-    @classmethod
-    def from_config(cls, cfg: Mapping[str, Any]) -> "AugmentSettings":
-        """Settings from a resolved ``[prepare]`` section (its ``augment_*`` keys)."""
-        keys = {"mirror": "augment_mirror", "jitter": "augment_jitter",
-                "photometric": "augment_photometric", "levels": "augment_levels",
-                "expression_fraction": "augment_expression_fraction"}
-        missing = [k for k in keys.values() if k not in cfg]
-        if missing:
-            raise ConfigError(f"prepare: config has no key {missing[0]!r}")
-        return cls(**{field: cfg[key] for field, key in keys.items()})
-
-    @property
-    def needs_68_points(self) -> bool:
-        """Mirroring and expression transfer need the 68-point iBUG markup."""
-        return self.mirror or self.expression_fraction > 0
-
-    @property
-    def any_jitter(self) -> bool:
-        return any(v > 0 for v in self.jitter)
-
-    def to_attrs(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["jitter"] = list(self.jitter)
-        d["levels"] = list(self.levels)
-        return d
-
-
-def _numbers(values: Any, key: str) -> list[float]:
-    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
-        raise ConfigError(f"prepare: {key} must be a list of numbers, got {values!r}")
-    out = []
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or \
-                not math.isfinite(float(v)):
-            raise ConfigError(f"prepare: {key} must hold finite numbers, got {values!r}")
-        out.append(float(v))
-    return out
+#: ``progress(iterable, total=..., desc=..., unit=...)``, e.g. ``RunContext.progress``
+Progress = Callable[..., Iterable]
 
 
 # ------------------------------------------------------------------------------------ geometry
@@ -446,7 +357,8 @@ def _jitter_draw(points: np.ndarray, jitter: tuple[float, float, float],
     return float(z[0] * jitter[0]), float(z[1] * jitter[1]), z[2:] * jitter[2] * size
 
 
-def _augment_one(image, points, settings, ex, rng, with_68):
+def _augment_one(image: np.ndarray, points: np.ndarray, settings: AugmentSettings,
+                 ex: Expressiveness, rng: np.random.Generator, with_68: bool):
     """One augmented copy: (image, points, target level or None, ops, mirrored, roll change)."""
     h, w = image.shape[:2]
     do_mirror = settings.mirror and with_68 and bool(rng.random() < 0.5)
@@ -490,53 +402,53 @@ def _augment_one(image, points, settings, ex, rng, with_68):
     return img, pts, level, ops, do_mirror, roll
 
 
-def augment_faces(ds: FaceDataset, *, copies: int, rng: np.random.Generator,
-                  settings: AugmentSettings, progress: Progress | None = None) -> FaceDataset:
-    """Append ``copies`` augmented rows per face of ``ds`` (see the module docstring).
+def augment_faces(ds: FaceDataset, *, settings: PrepareSettings, rng: np.random.Generator,
+                  progress: Progress | None = None) -> FaceDataset:
+    """Append ``settings.augment`` augmented rows per face of ``ds`` (see the module docstring).
 
     Parameters
     ----------
     ds : FaceDataset
-        Landmarked faces (``pts`` or ``imm`` imports); 68-point iBUG markup when ``settings``
+        Landmarked faces (``pts`` or ``imm`` imports); 68-point iBUG markup when the settings
         mirror or transfer expressions.
-    copies : int
-        Augmented copies per face, >= 0 (0 returns ``ds`` itself).
+    settings : PrepareSettings
+        ``augment`` (copies per face; 0 returns ``ds`` itself) and the ``augment_*`` keys
+        (:attr:`~.faces.PrepareSettings.augmentation`).
     rng : numpy.random.Generator
-        The one source of randomness (same state -> identical arrays).
-    settings : AugmentSettings
+        The one source of randomness (stream ``"prepare.augment"``; same state -> identical
+        arrays).
     progress : callable, optional
-        Wraps the iterable over source faces (e.g. a tqdm bar).
+        ``progress(iterable, total=..., desc=..., unit=...)`` over the source faces.
 
     Returns
     -------
     FaceDataset
-        ``ds.n * (1 + copies)`` rows: the originals unchanged, then each face's copies in order
+        ``ds.n * (1 + augment)`` rows: the originals unchanged, then each face's copies in order
         (face 0's copies, face 1's, ...). Every copy keeps its source's subject and split.
 
     Raises
     ------
     ConfigError
-        ``copies`` not a whole number >= 0, or a 68-point operation on another markup.
+        A 68-point operation on another markup, or every operation off.
     InputError
         Faces without landmarks.
     """
-    if isinstance(copies, bool) or not isinstance(copies, (int, np.integer)) or copies < 0:
-        raise ConfigError(f"prepare: augment must be a whole number >= 0, got {copies!r}")
-    copies = int(copies)
+    copies = int(settings.augment)
     if copies == 0:
         return ds
+    aug = settings.augmentation
     if ds.n == 0:
         raise InputError("nothing to augment: the data set is empty")
     if not ds.has_landmarks.all() or ds.n_points == 0:
         raise InputError(f"augmenting needs landmarked faces; {(~ds.has_landmarks).sum()} of "
                          f"{ds.n} images (source {ds.source!r}) have none")
     with_68 = ds.markup == "ibug68" and ds.n_points == 68
-    if settings.needs_68_points and not with_68:
+    if aug.needs_68_points and not with_68:
         raise ConfigError(f"prepare: augment_mirror and augment_expression_fraction need the "
                           f"68-point iBUG markup; the data set has {ds.n_points} points "
                           f"({ds.markup}): set augment_mirror = false and "
                           "augment_expression_fraction = 0 to augment it")
-    if not (settings.any_jitter or settings.photometric or settings.needs_68_points):
+    if not (aug.any_jitter or aug.photometric or aug.needs_68_points):
         raise ConfigError("prepare: augment is on but every operation is off (augment_mirror, "
                           "augment_jitter, augment_photometric, augment_expression_fraction)")
     # one Expressiveness per subject, drawn in subject order: a person's copies share it
@@ -555,14 +467,14 @@ def augment_faces(ds: FaceDataset, *, copies: int, rng: np.random.Generator,
     n_expr = n_mirror = 0
     it: Iterable[int] = range(ds.n)
     if progress is not None:
-        it = progress(it)
+        it = progress(it, total=ds.n, desc="augment", unit="face")
     for i in it:
         frng = np.random.default_rng(int(seeds[i]))
         ex = ex_of[int(ds.subject[i])]
         for k in range(copies):
             j = i * copies + k
             img, pts, lv, ops, mirrored, roll = _augment_one(ds.images[i], ds.landmarks[i],
-                                                             settings, ex, frng, with_68)
+                                                             aug, ex, frng, with_68)
             images[j], marks[j] = img, pts
             if lv is None:
                 level[j], label[j] = ds.level[i], ds.label[i]
@@ -581,7 +493,7 @@ def augment_faces(ds: FaceDataset, *, copies: int, rng: np.random.Generator,
     attrs = dict(ds.attrs)
     attrs["augment"] = {
         "copies": copies, "n_original": ds.n, "n_augmented": n_new, "n_mirrored": n_mirror,
-        "n_expression": n_expr, **settings.to_attrs(),
+        "n_expression": n_expr, **aug.to_attrs(),
         "source_level_assumed": SOURCE_LEVEL,
         "note": "originals are the first n_original rows; each copy keeps its source's subject "
                 "and split; expression transfer assumes every source face is neutral (level 3) "

@@ -1,37 +1,45 @@
 """The face data set every stage learns from: :class:`FaceDataset` and its artefact ``dataset.h5``.
 
-One row per image. Synthetic faces (:mod:`emoreact.pipeline.faces`) and real data sets
-(:mod:`emoreact.pipeline.importers`) both produce a :class:`FaceDataset`; stages read it with
-:func:`read_dataset`. Landmarks are float32 pixels, x then y, in the markup named by ``markup``
-(``"ibug68"``: the iBUG/300-W 68-point layout). Splits are subject-disjoint.
+One row per image. Synthetic faces (:func:`emoreact.pipeline.faces.render_dataset`) and real data
+sets (:func:`emoreact.pipeline.importers.import_dataset`) both produce a :class:`FaceDataset`
+that knows what it was made from (:class:`Provenance`) and writes itself
+(:meth:`FaceDataset.write`: ``dataset.h5``, registry kind ``ARTEFACTS["dataset"]``, and its
+contact sheet); stages read it with :func:`read_dataset`. Landmarks are float32 pixels, x then y,
+in the markup named by ``markup`` (``"ibug68"``: the iBUG/300-W 68-point layout). Splits are
+subject-disjoint.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
-from .artefacts import read_artefact, write_artefact
+from .artefacts import is_current, read_artefact, write_artefact
 from .errors import ArtefactError, InputError
+from .registry import ARTEFACTS, ArtefactKind
 
 __all__ = [
     "EXPRESSIONS",
     "SPLITS",
     "MARKUPS",
-    "SCHEMA",
     "FaceDataset",
+    "Provenance",
+    "contact_sheet",
+    "contact_sheet_path",
+    "dataset_is_current",
     "read_dataset",
     "write_dataset",
     "subject_split",
     "level_to_class",
 ]
 
-SCHEMA = "emoreact.dataset"
-SCHEMA_VERSION = 1
+DATASET = ARTEFACTS["dataset"]
 
 #: Class ids 0..6, in FER-2013's order (seed 002's CNN classifier uses it).
 EXPRESSIONS = ("angry", "disgusted", "fearful", "happy", "sad", "surprised", "neutral")
@@ -39,6 +47,32 @@ EXPRESSIONS = ("angry", "disgusted", "fearful", "happy", "sad", "surprised", "ne
 SPLITS = ("train", "val", "test")
 #: Known landmark markups and their point counts.
 MARKUPS = {"ibug68": 68, "imm58": 58, "none": 0}
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """What an artefact is made from: the config sections stored in it (as TOML text) and the
+    input files whose SHA-256 it records; with the run's seed, what decides whether it is current.
+
+    Attributes
+    ----------
+    config : mapping
+        ``{section: {key: value}}``, e.g. ``{"prepare": {...}, "source": {...}}``.
+    inputs : tuple of Path
+        Files it was made from (shipped shape modes, imported images and landmark files).
+    """
+
+    config: Mapping[str, Any] = field(default_factory=dict)
+    inputs: tuple[Path, ...] = ()
+
+    def is_current(self, path: str | os.PathLike, kind: ArtefactKind, *,
+                   seed: int | None) -> bool:
+        """Whether ``path`` is a ``kind`` artefact made from this config, these files (same
+        SHA-256) and ``seed``. Without input files there is nothing to compare: never current
+        (an import of a missing folder then runs, and reports it)."""
+        return bool(self.inputs) and is_current(path, kind, dict(self.config), self.inputs,
+                                                seed=seed)
+
 
 _ARRAYS = ("images", "landmarks", "has_landmarks", "level", "label", "subject", "split", "pose",
            "glasses", "box", "names")
@@ -73,7 +107,12 @@ class FaceDataset:
         Source file of each image, or a synthetic id.
     markup : str
     source : str
+        ``"synthetic"``, ``"pts"``, ``"cmu"`` or ``"imm"``.
     attrs : dict
+        Stored under the artefact's ``extra`` attribute (generator details, ``augment`` counts).
+    provenance : Provenance
+        What :meth:`write` records; set by the stage that made the data set (empty for one read
+        back with :func:`read_dataset`: its file keeps the record).
     """
 
     images: np.ndarray
@@ -90,6 +129,7 @@ class FaceDataset:
     markup: str = "ibug68"
     source: str = "synthetic"
     attrs: dict[str, Any] = field(default_factory=dict)
+    provenance: Provenance = field(default_factory=Provenance)
 
     def __post_init__(self) -> None:
         self.images = np.asarray(self.images, dtype=np.uint8)
@@ -157,14 +197,46 @@ class FaceDataset:
 
     # ------------------------------------------------------------------------------- selection
     def select(self, index: np.ndarray | slice) -> "FaceDataset":
-        """The rows ``index`` (bool mask, int array or slice) as a new data set."""
-        return replace(self, **{name: getattr(self, name)[index] for name in _ARRAYS})
+        """The rows ``index`` (bool mask, int array or slice) as a new data set (without
+        provenance: a subset is not what its stage made)."""
+        return replace(self, provenance=Provenance(),
+                       **{name: getattr(self, name)[index] for name in _ARRAYS})
 
     def indices(self, split: str) -> np.ndarray:
         """Row indices of one split (``"train"``, ``"val"`` or ``"test"``)."""
         if split not in SPLITS:
             raise InputError(f"unknown split {split!r}; expected one of {SPLITS}")
         return np.flatnonzero(self.split == SPLITS.index(split))
+
+    # ---------------------------------------------------------------------------------- output
+    def summary(self) -> str:
+        """One line: size, colour, subjects per split (and real + augmented counts)."""
+        counts = [len(np.unique(self.subject[self.split == k])) for k in range(len(SPLITS))]
+        h, w = self.image_size
+        line = (f"{self.n} faces {w}x{h} {'colour' if self.is_color else 'grey'}, "
+                f"{len(np.unique(self.subject))} subjects: "
+                + " / ".join(f"{c} {s}" for c, s in zip(counts, SPLITS)))
+        aug = self.attrs.get("augment")
+        if aug:
+            line += f"; {aug['n_original']} real + {aug['n_augmented']} augmented"
+        return line
+
+    def write(self, path: str | os.PathLike, *, seed: int | None = None,
+              sheet: int = 0) -> list[Path]:
+        """Write the data set to ``path`` (``dataset.h5``, atomically; its :attr:`provenance`
+        and ``seed`` recorded) and, with ``sheet`` > 0 (``[prepare] contact_sheet``), that many
+        faces on the contact sheet :func:`contact_sheet_path` ``(path)``.
+
+        Returns
+        -------
+        list of Path
+            The data set, then the contact sheet if one was written.
+        """
+        written = [write_dataset(path, self, config=dict(self.provenance.config), seed=seed,
+                                 inputs=self.provenance.inputs)]
+        if sheet > 0:
+            written.append(contact_sheet(self, contact_sheet_path(path), n=sheet))
+        return written
 
     def require_landmarks(self, n_points: int | None = 68) -> None:
         """Raise :class:`InputError` unless every image has landmarks (of ``n_points`` points)."""
@@ -174,6 +246,14 @@ class FaceDataset:
         if n_points is not None and self.n_points != n_points:
             raise InputError(f"this stage needs {n_points}-point landmarks; the data set has "
                              f"{self.n_points} ({self.markup})")
+
+
+def dataset_is_current(path: str | os.PathLike, provenance: Provenance, *, seed: int | None,
+                       sheet: int = 0) -> bool:
+    """Whether ``path`` is a data set made from ``provenance`` with ``seed`` and, when ``sheet``
+    faces are asked for (``[prepare] contact_sheet``), its contact sheet is there too."""
+    return provenance.is_current(path, DATASET, seed=seed) and \
+        (sheet == 0 or contact_sheet_path(path).exists())
 
 
 def level_to_class(level: np.ndarray) -> np.ndarray:
@@ -225,7 +305,11 @@ def subject_split(subject: np.ndarray, rng: np.random.Generator,
 
 def write_dataset(path: str | os.PathLike, ds: FaceDataset, *, config: Any = None,
                   seed: int | None = None, inputs: Any = ()) -> Path:
-    """Write ``ds`` to ``path`` as an ``emoreact.dataset`` artefact (atomically)."""
+    """Write ``ds`` to ``path`` as a data-set artefact (``ARTEFACTS["dataset"]``, atomically).
+
+    The lower-level writer behind :meth:`FaceDataset.write`, for callers that record their own
+    ``config`` and ``inputs``.
+    """
     ds.validate()
     attrs = {
         "markup": ds.markup,
@@ -240,19 +324,19 @@ def write_dataset(path: str | os.PathLike, ds: FaceDataset, *, config: Any = Non
         "extra": dict(ds.attrs),
     }
     arrays = {name: getattr(ds, name) for name in _ARRAYS}
-    return write_artefact(path, SCHEMA, arrays, schema_version=SCHEMA_VERSION, attrs=attrs,
+    return write_artefact(path, DATASET, arrays, attrs=attrs,
                           units=_UNITS, config=config, seed=seed, inputs=inputs)
 
 
 def read_dataset(path: str | os.PathLike) -> FaceDataset:
-    """Read an ``emoreact.dataset`` artefact.
+    """Read a data-set artefact (``ARTEFACTS["dataset"]``).
 
     Raises
     ------
     ArtefactError
         Missing file, wrong schema or version, or missing arrays.
     """
-    art = read_artefact(path, SCHEMA, SCHEMA_VERSION)
+    art = read_artefact(path, DATASET)
     missing = [name for name in _ARRAYS if name not in art]
     if missing:
         raise ArtefactError(f"{path}: incomplete data set, missing {missing}")
@@ -269,3 +353,87 @@ def read_dataset(path: str | os.PathLike) -> FaceDataset:
     except InputError as exc:
         raise ArtefactError(f"{path}: {exc}") from None
 
+
+# ------------------------------------------------------------------------------- contact sheet
+
+_GROUP_COLOURS = [  # BGR per landmark group: jaw, brows, nose, eyes, lips
+    (slice(0, 17), (0, 200, 255)), (slice(17, 27), (255, 120, 0)), (slice(27, 36), (0, 255, 0)),
+    (slice(36, 48), (255, 0, 255)), (slice(48, 68), (0, 0, 255)),
+]
+
+
+def _sample_rows(ds: FaceDataset, n: int, rng: np.random.Generator | None) -> np.ndarray:
+    """Rows sorted by level (unknown levels, i.e. other classes, last), spread over the range."""
+    if ds.n <= n:
+        idx = np.arange(ds.n)
+    elif rng is None:
+        idx = np.linspace(0, ds.n - 1, n).round().astype(int)
+    else:
+        idx = np.sort(rng.choice(ds.n, size=n, replace=False))
+    lv = np.where(np.isfinite(ds.level[idx]), ds.level[idx], 9.0)
+    return idx[np.lexsort((ds.label[idx], lv))]
+
+
+def contact_sheet_path(path: str | os.PathLike) -> Path:
+    """The sheet beside data set ``path`` (``dataset.h5`` -> ``dataset_contact_sheet.png``)."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}_contact_sheet.png")
+
+
+def contact_sheet(ds: FaceDataset, path: str | os.PathLike, n: int = 48,
+                  rng: np.random.Generator | None = None, cols: int = 8, scale: int = 2) -> Path:
+    """Write a PNG grid of ``n`` sample faces, landmarks drawn, captioned with level and class.
+
+    Parameters
+    ----------
+    ds : FaceDataset
+    path : path-like
+        Destination PNG.
+    n : int
+        Number of faces (rows are spread evenly over the data set unless ``rng`` is given).
+    rng : numpy.random.Generator, optional
+        Pick the faces at random instead.
+    cols : int
+    scale : int
+        Upscaling of each face (so landmarks and text stay legible).
+
+    Returns
+    -------
+    Path
+    """
+    if ds.n == 0:
+        raise InputError("contact sheet: the data set is empty")
+    idx = _sample_rows(ds, n, rng)
+    h, w = ds.image_size
+    th, tw = h * scale, w * scale
+    cap = 28
+    rows = int(np.ceil(len(idx) / cols))
+    sheet = np.full((rows * (th + cap), min(cols, len(idx)) * tw, 3), 255, np.uint8)
+    for k, i in enumerate(idx):
+        img = ds.images[i]
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
+        img = cv2.resize(img, (tw, th), interpolation=cv2.INTER_NEAREST)
+        if ds.has_landmarks[i]:
+            p = ds.landmarks[i] * scale + (scale - 1) / 2.0
+            for sl, colour in _GROUP_COLOURS:
+                for q in p[sl]:
+                    cv2.circle(img, (int(round(q[0] * 16)), int(round(q[1] * 16))), 16 * 1,
+                               colour, -1, cv2.LINE_AA, 4)
+        r, c = divmod(k, cols)
+        y0, x0 = r * (th + cap), c * tw
+        sheet[y0:y0 + th, x0:x0 + tw] = img
+        lv = "" if not np.isfinite(ds.level[i]) else f"L{ds.level[i]:.2f} "
+        cls = EXPRESSIONS[ds.label[i]] if ds.label[i] >= 0 else "?"
+        cv2.putText(sheet, f"{lv}{cls}", (x0 + 3, y0 + th + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.38,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+        extra = f"s{ds.subject[i]} {SPLITS[ds.split[i]]}" + (" G" if ds.glasses[i] == 1 else
+                                                              " SG" if ds.glasses[i] == 2 else "")
+        cv2.putText(sheet, extra, (x0 + 3, y0 + th + 24), cv2.FONT_HERSHEY_SIMPLEX, 0.33,
+                    (90, 90, 90), 1, cv2.LINE_AA)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".partial.png")
+    if not cv2.imwrite(str(tmp), sheet):
+        raise InputError(f"{out}: cannot write the contact sheet")
+    os.replace(tmp, out)
+    return out

@@ -1,11 +1,12 @@
 """Importers of real face data sets into a :class:`~emoreact.pipeline.dataset.FaceDataset`.
 
 ``pts``  A folder of images with iBUG ``.pts`` files beside them (300-W, HELEN, LFPW, iBUG): 68
-         points, 1-based pixel coordinates. Each face is cropped to a square of ``margin`` × its
-         landmark extent (centred on the landmarks, padded by edge replication), resized to
-         ``size`` × ``size``, and its landmarks moved with it. Subjects are unknown in these sets:
-         a subject is the file name less a trailing frame/face index (``photo_f00148_face0`` →
-         ``photo``), so faces cut from one photo or one video stay in one split. After that, a
+         points, 1-based pixel coordinates. Each face is cropped to a square of
+         :data:`CROP_MARGIN` (1.6) × its landmark extent (centred on the landmarks, padded by edge
+         replication), resized to ``[prepare] image_size`` squared, and its landmarks moved with
+         it. Subjects are unknown in these sets: a subject is the file name less a trailing
+         frame/face index (``photo_f00148_face0`` → ``photo``), so faces cut from one photo or
+         one video stay in one split. After that, a
          trailing run of ``_<digits>`` groups is removed too when the token right before the run
          starts with an upper-case letter — LFW's ``Name_Surname_0001`` convention, so
          ``dlibjohns_John_Salley_000179_02159509_face0`` and ``..._000183_02159543_face0`` are
@@ -26,6 +27,12 @@
          Types: 1 neutral frontal, 2 happy (closed-mouth smile), 3 and 4 rotated ±30°, 5 spot
          light, 6 arbitrary expression (unknown level). Cropped and resized like ``pts``.
 
+:func:`import_dataset` is the stage (``emoreact prepare --source KIND DIR [--augment N]``): it
+imports with ``[prepare] image_size``, ``color`` and ``split`` (:class:`~.faces.PrepareSettings`),
+appends ``augment`` augmented copies per face (:func:`~.augment.augment_faces`) and returns a
+:class:`~.dataset.FaceDataset` whose provenance (:func:`import_provenance`: the settings, the
+``[source]`` table and every image and landmark file below the folder) its ``write`` records.
+
 Every importer fails with one :class:`~emoreact.pipeline.errors.InputError` naming the file for a
 missing or empty folder, an unreadable image, a malformed landmark file, mismatched point counts,
 or a PGM of the wrong size; nothing is written in that case.
@@ -35,16 +42,22 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Iterable
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from .dataset import EXPRESSIONS, FaceDataset, subject_split
-from .errors import InputError
+from .augment import augment_faces
+from .dataset import EXPRESSIONS, FaceDataset, Provenance, subject_split
+from .errors import ConfigError, InputError
+from .faces import PrepareSettings
 
-__all__ = ["import_dataset", "import_pts", "import_cmu", "import_imm", "read_pts", "read_asf",
-           "subject_key", "IMAGE_SUFFIXES"]
+__all__ = ["import_dataset", "import_provenance", "import_pts", "import_cmu", "import_imm",
+           "read_pts", "read_asf", "source_files", "subject_key", "IMAGE_SUFFIXES", "KINDS"]
+
+#: the data-set kinds :func:`import_dataset` reads
+KINDS = ("pts", "cmu", "imm")
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".ppm", ".tif", ".tiff")
 _CMU_SIZES = {1: (120, 128), 2: (60, 64), 4: (30, 32)}  # scale -> (height, width)
@@ -58,12 +71,13 @@ _SUBJECT_SUFFIX = re.compile(r"(_f\d+)?(_face\d+)?$")
 # LFW-style ``..._Surname_0001[_0002...]``: a run of digit groups after a capitalised token
 _NAMED_INDEX = re.compile(r"(?:^|(?<=_))(?P<token>[A-Z][^_]*)(?:_\d+)+$")
 
-Progress = Callable[[Iterable], Iterable]
-#: default train/val/test shares of subjects ([prepare] split)
-SPLIT = (0.7, 0.1, 0.2)
+#: ``progress(iterable, total=..., desc=..., unit=...)``, e.g. ``RunContext.progress``
+Progress = Callable[..., Iterable]
+#: an imported face is cropped to this multiple of its landmarks' extent
+CROP_MARGIN = 1.6
 
 
-def _identity(it: Iterable) -> Iterable:
+def _no_progress(it: Iterable, **_: object) -> Iterable:
     return it
 
 
@@ -211,29 +225,31 @@ def _subject_ids(keys: list[str]) -> np.ndarray:
 
 
 def _assemble(images, landmarks, level, label, keys, pose, glasses, box, names, markup, source,
-              rng, attrs, split=None) -> FaceDataset:
+              rng, attrs, settings: PrepareSettings) -> FaceDataset:
     subject = _subject_ids(keys)
+    split = subject_split(subject, rng, tuple(float(f) for f in settings.split))
     return FaceDataset(
         images=np.stack(images), landmarks=np.stack(landmarks),
         has_landmarks=np.full(len(images), markup != "none"), level=level, label=label,
-        subject=subject, split=subject_split(subject, rng, tuple(split or SPLIT)), pose=pose, glasses=glasses,
+        subject=subject, split=split, pose=pose, glasses=glasses,
         box=np.stack(box), names=names, markup=markup, source=source, attrs=attrs)
 
 
 # --------------------------------------------------------------------------------- importers
 
 
-def import_pts(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
-               color: bool = False, margin: float = 1.6,
-               progress: Progress = _identity, split=None) -> FaceDataset:
-    """Import a folder of images with iBUG ``.pts`` landmark files (see module docstring)."""
+def import_pts(folder: str | Path, *, settings: PrepareSettings, rng: np.random.Generator,
+               progress: Progress = _no_progress) -> FaceDataset:
+    """Import a folder of images with iBUG ``.pts`` landmark files (see module docstring):
+    ``image_size`` square crops, grey or ``color``, split by subject with ``rng``."""
     root = Path(folder)
+    size, color, margin = int(settings.image_size), bool(settings.color), CROP_MARGIN
     files = [p for p in _images_in(root, IMAGE_SUFFIXES) if p.with_suffix(".pts").exists()]
     if not files:
         raise InputError(f"{root}: no images with a .pts file beside them")
     images, marks, boxes, keys = [], [], [], []
     n_points = None
-    for path in progress(files):
+    for path in progress(files, total=len(files), desc="import", unit="face"):
         pts = read_pts(path.with_suffix(".pts"))
         if n_points is None:
             n_points = pts.shape[0]
@@ -250,12 +266,13 @@ def import_pts(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
     return _assemble(images, marks, np.full(n, np.nan), np.full(n, -1), keys,
                      np.full((n, 3), np.nan), np.zeros(n), boxes,
                      [str(p.relative_to(root)) for p in files], markup, "pts", rng,
-                     {"folder": str(root), "crop_margin": margin}, split)
+                     {"folder": str(root), "crop_margin": margin}, settings)
 
 
-def import_cmu(folder: str | Path, rng: np.random.Generator, *, scale: int | None = None,
-               progress: Progress = _identity, split=None) -> FaceDataset:
-    """Import the CMU Face Images set (see module docstring)."""
+def import_cmu(folder: str | Path, *, settings: PrepareSettings, rng: np.random.Generator,
+               scale: int | None = None, progress: Progress = _no_progress) -> FaceDataset:
+    """Import the CMU Face Images set (see module docstring) at ``scale`` (1, 2 or 4; default
+    the finest present), split by subject with ``rng``."""
     root = Path(folder)
     found = []
     for path in _images_in(root, (".pgm",)):
@@ -279,7 +296,7 @@ def import_cmu(folder: str | Path, rng: np.random.Generator, *, scale: int | Non
         raise InputError(f"{root}: no files at scale {chosen} (found scales {scales})")
     h, w = _CMU_SIZES[chosen]
     images, keys, level, label, pose, glasses, names, poses = [], [], [], [], [], [], [], []
-    for path, g, _ in progress(found):
+    for path, g, _ in progress(found, total=len(found), desc="import", unit="face"):
         img = _read_image(path, color=False)
         if img.shape != (h, w):
             raise InputError(f"{path}: image is {img.shape[1]}×{img.shape[0]}, expected "
@@ -298,14 +315,14 @@ def import_cmu(folder: str | Path, rng: np.random.Generator, *, scale: int | Non
                      keys, np.array(pose), np.array(glasses), box, names, "none", "cmu", rng,
                      {"folder": str(root), "scale": chosen, "pose_names": poses,
                       "level_map": {k: (None if np.isnan(v) else v) for k, v in _CMU_LEVEL.items()}},
-                     split)
+                     settings)
 
 
-def import_imm(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
-               color: bool = False, margin: float = 1.6,
-               progress: Progress = _identity, split=None) -> FaceDataset:
-    """Import the IMM face database (see module docstring)."""
+def import_imm(folder: str | Path, *, settings: PrepareSettings, rng: np.random.Generator,
+               progress: Progress = _no_progress) -> FaceDataset:
+    """Import the IMM face database (see module docstring): crops like :func:`import_pts`."""
     root = Path(folder)
+    size, color, margin = int(settings.image_size), bool(settings.color), CROP_MARGIN
     if not root.is_dir():
         raise InputError(f"{root}: no such folder")
     files = sorted(root.rglob("*.asf"))
@@ -313,7 +330,7 @@ def import_imm(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
         raise InputError(f"{root}: no .asf files")
     images, marks, boxes, keys, level, label, names = [], [], [], [], [], [], []
     n_points = None
-    for asf in progress(files):
+    for asf in progress(files, total=len(files), desc="import", unit="face"):
         rel, image_name = read_asf(asf)
         if n_points is None:
             n_points = rel.shape[0]
@@ -336,38 +353,88 @@ def import_imm(folder: str | Path, rng: np.random.Generator, *, size: int = 128,
     markup = "imm58" if n_points == 58 else f"asf{n_points}"
     return _assemble(images, marks, np.array(level), np.array(label), keys,
                      np.full((n, 3), np.nan), np.zeros(n), boxes, names, markup, "imm", rng,
-                     {"folder": str(root), "crop_margin": margin}, split)
+                     {"folder": str(root), "crop_margin": margin}, settings)
 
 
-def import_dataset(kind: str, folder: str | Path, rng: np.random.Generator, *,
-                   size: int = 128, color: bool = False, progress: Progress = _identity,
-                   cmu_scale: int | None = None, split=None) -> FaceDataset:
-    """Import a real data set: ``kind`` is ``"pts"``, ``"cmu"`` or ``"imm"``.
+def source_files(folder: str | Path) -> tuple[Path, ...]:
+    """Every file an importer may read below ``folder`` (images, ``.pts`` and ``.asf`` files),
+    sorted: the data set's inputs, so a rerun over unchanged files can skip the import. Empty
+    for a missing folder (the importer reports it)."""
+    root = Path(folder)
+    if not root.is_dir():
+        return ()
+    wanted = set(IMAGE_SUFFIXES) | {".pts", ".asf"}
+    return tuple(sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in wanted))
+
+
+def import_provenance(*, kind: str, folder: str | Path, settings: PrepareSettings,
+                      cmu_scale: int | None = None) -> Provenance:
+    """What an imported data set is made from: the ``[prepare]`` keys it depends on
+    (:meth:`~.faces.PrepareSettings.dataset_section`: the ``augment*`` keys only when it is
+    augmented), a ``[source]`` table (``kind``, ``folder`` as given, ``cmu_scale`` or ``""``) and
+    :func:`source_files`.
+
+    Raises
+    ------
+    ConfigError
+        Settings this kind cannot honour (:meth:`~.faces.PrepareSettings.check_source`).
+    """
+    settings.check_source(kind)
+    source = {"kind": kind, "folder": str(folder),
+              "cmu_scale": "" if cmu_scale is None else str(cmu_scale)}
+    return Provenance(config={"prepare": settings.dataset_section(), "source": source},
+                      inputs=source_files(folder))
+
+
+def import_dataset(*, kind: str, folder: str | Path, settings: PrepareSettings,
+                   rng: np.random.Generator, augment_rng: np.random.Generator | None = None,
+                   cmu_scale: int | None = None, progress: Progress | None = None) -> FaceDataset:
+    """Import a real data set (``emoreact prepare --source KIND DIR``), augmented when
+    ``settings.augment`` > 0.
 
     Parameters
     ----------
     kind : str
+        ``"pts"``, ``"cmu"`` or ``"imm"``.
     folder : path-like
+    settings : PrepareSettings
+        ``image_size`` (side of the square crops, ``pts`` and ``imm``), ``color`` (BGR instead of
+        grey; CMU is grey), ``split`` (train/val/test shares of subjects; a zero test share holds
+        no subject back, as the shipped real-face model does), ``augment`` and ``augment_*``.
     rng : numpy.random.Generator
-        Draws the subject-disjoint split.
-    size : int
-        Side of the square crops (``pts`` and ``imm``).
-    color : bool
-        Keep colour (BGR) instead of grey (``pts`` and ``imm``; CMU is grey).
-    progress : callable
-        Wraps the file iterable (e.g. a tqdm bar).
+        Draws the subject-disjoint split (stream ``"prepare.faces"``).
+    augment_rng : numpy.random.Generator, optional
+        Draws the augmentation (stream ``"prepare.augment"``); needed when ``augment`` > 0.
     cmu_scale : int, optional
         CMU scale to import (1, 2 or 4); default the finest present.
-    split : (float, float, float), optional
-        Train/val/test shares of subjects (``[prepare] split``; default :data:`SPLIT`); a zero
-        test share holds no subject back (the shipped real-face model trains on all of them).
+    progress : callable, optional
+        ``progress(iterable, total=..., desc=..., unit=...)``, e.g. ``RunContext.progress``.
+
+    Returns
+    -------
+    FaceDataset
+        The imported faces (then, augmented, their copies), with :func:`import_provenance`.
+
+    Raises
+    ------
+    ConfigError
+        Settings the kind cannot honour, ``augment`` > 0 without ``augment_rng``.
+    InputError
+        An unknown kind; a missing or malformed input (see the module docstring).
     """
-    if size < 16:
-        raise InputError(f"image size must be at least 16 px, got {size}")
+    if kind not in KINDS:
+        raise InputError(f"unknown data set kind {kind!r}; expected {', '.join(KINDS)}")
+    provenance = import_provenance(kind=kind, folder=folder, settings=settings,
+                                   cmu_scale=cmu_scale)
+    if settings.augment > 0 and augment_rng is None:
+        raise ConfigError("augment > 0 needs augment_rng (the \"prepare.augment\" stream)")
+    show = progress or _no_progress
     if kind == "pts":
-        return import_pts(folder, rng, size=size, color=color, progress=progress, split=split)
-    if kind == "cmu":
-        return import_cmu(folder, rng, scale=cmu_scale, progress=progress, split=split)
-    if kind == "imm":
-        return import_imm(folder, rng, size=size, color=color, progress=progress, split=split)
-    raise InputError(f"unknown data set kind {kind!r}; expected pts, cmu or imm")
+        ds = import_pts(folder, settings=settings, rng=rng, progress=show)
+    elif kind == "cmu":
+        ds = import_cmu(folder, settings=settings, rng=rng, scale=cmu_scale, progress=show)
+    else:
+        ds = import_imm(folder, settings=settings, rng=rng, progress=show)
+    if settings.augment > 0:
+        ds = augment_faces(ds, settings=settings, rng=augment_rng, progress=progress)
+    return replace(ds, provenance=provenance)

@@ -24,34 +24,61 @@ was built from real landmarked faces (``prepare --source pts|imm``).
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from .artefacts import read_header
-from .errors import ArtefactError
+from .config import resource_path
+from .errors import ArtefactError, InputError
+from .registry import ARTEFACTS, ArtefactKind
 
-__all__ = ["MODEL_KINDS", "ModelKind", "ResolvedModel", "resolve_model", "shipped_dir",
-           "shipped_path"]
+__all__ = ["MODEL_KINDS", "RECIPE", "ModelKind", "ResolvedModel", "build_shipped_models",
+           "real_faces_config", "resolve_model", "shipped_dir", "shipped_path"]
 
 
 @dataclass(frozen=True)
 class ModelKind:
-    """One model react loads: its file under ``<out>``, its shipped file and its maker."""
+    """One model react loads: its artefact kind (file under ``<out>``, schema, maker) and its
+    shipped file.
+
+    Attributes
+    ----------
+    key : str
+        react's name for it (also its option: ``--aam``, ``--model``, ...).
+    artefact : ArtefactKind
+        The registry entry (:data:`emoreact.pipeline.registry.ARTEFACTS`).
+    shipped_file : str
+        Its file in ``datasets/models/``.
+    command : str
+        The command chain that makes the run's own file from nothing.
+    """
 
     key: str
-    run_file: str
+    artefact: ArtefactKind
     shipped_file: str
-    schema: str
     command: str
+
+    @property
+    def run_file(self) -> str:
+        return self.artefact.file
+
+    @property
+    def schema(self) -> str:
+        return self.artefact.schema
 
 
 MODEL_KINDS: dict[str, ModelKind] = {k.key: k for k in (
-    ModelKind("aam", "aam.h5", "aam_real.h5", "emoreact.aam", "emoreact fit-aam"),
-    ModelKind("model", "model.h5", "model.h5", "emoreact.model", "emoreact train"),
-    ModelKind("trajectories", "trajectories.h5", "trajectories.h5", "emoreact.trajectories",
-              "emoreact trajectory build"),
-    ModelKind("fk", "xinren_fk.h5", "xinren_fk.h5", "emoreact.xinren_fk",
-              "emoreact xinren collect && emoreact xinren fit-fk"),
+    ModelKind("aam", ARTEFACTS["aam"], "aam_real.h5", ARTEFACTS["aam"].command),
+    ModelKind("model", ARTEFACTS["model"], "model.h5", ARTEFACTS["model"].command),
+    ModelKind("trajectories", ARTEFACTS["trajectories"], "trajectories.h5",
+              ARTEFACTS["trajectories"].command),
+    ModelKind("fk", ARTEFACTS["xinren_fk"], "xinren_fk.h5",
+              f"{ARTEFACTS['xinren_samples'].command} && {ARTEFACTS['xinren_fk'].command}"),
 )}
 
 
@@ -107,3 +134,69 @@ def resolve_model(key: str, *, out: Path, given: str | Path | None = None) -> Re
         return ResolvedModel(run, "run")
     raise ArtefactError(f"{run}: missing (make it with `{kind.command}`; the package's shipped "
                         f"{shipped.name} is absent too)")
+
+
+# ------------------------------------------------------------------ rebuilding the shipped models
+
+#: the stage commands that make the shipped models, run in a scratch folder with the default
+#: seed; "real" runs with configs/real_faces.toml over the defaults ({faces} is the folder of the
+#: 140 real landmarked faces)
+RECIPE: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("synthetic", ("prepare",)),
+    ("synthetic", ("fit-aam",)),
+    ("synthetic", ("train",)),
+    ("synthetic", ("trajectory", "build", "--level-step", "0.5", "--no-plots")),
+    ("synthetic", ("xinren", "collect")),
+    ("synthetic", ("xinren", "fit-fk")),
+    ("real", ("prepare", "--source", "pts", "{faces}")),
+    ("real", ("fit-aam",)),
+)
+#: shipped file -> (scratch run, file the recipe leaves there)
+PRODUCTS = {k.shipped_file: ("real" if k.key == "aam" else "synthetic", k.run_file)
+            for k in MODEL_KINDS.values()}
+
+
+def real_faces_config() -> Path:
+    """``configs/real_faces.toml``: the overlay the shipped real-face AAM is built with."""
+    return resource_path("real_faces.toml")
+
+
+def build_shipped_models(*, faces: Path, dest: Path, workdir: Path | None = None,
+                         echo=lambda m: None) -> list[Path]:
+    """Run :data:`RECIPE` in a scratch folder and copy the four models into ``dest``.
+
+    Every step is the ordinary ``emoreact`` command (the program, as ``make models`` would run
+    it) in its own process, with single-threaded BLAS (the shipped files are compared bit for bit
+    with rebuilds). Returns the written files.
+
+    Raises
+    ------
+    InputError
+        ``faces`` is not a folder of landmarked images, or a step failed (its last error line).
+    """
+    faces = Path(faces)
+    if not faces.is_dir() or not any(faces.glob("*.pts")):
+        raise InputError(f"{faces}: no folder of images with .pts landmark files (the shipped "
+                         "real-face model is built from ../shared/faces/images)")
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        runs = {"synthetic": Path(tmp) / "synthetic", "real": Path(tmp) / "real"}
+        for run, args in RECIPE:
+            cmd = [sys.executable, "-m", "emoreact.cli.main", "--quiet", "--out", str(runs[run])]
+            if run == "real":
+                cmd += ["--config", str(real_faces_config())]
+            cmd += [a.format(faces=faces) for a in args]
+            echo(" ".join(["emoreact", *cmd[3:]]))
+            r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+            if r.returncode:
+                last = (r.stderr.strip().splitlines() or ["(no message)"])[-1]
+                raise InputError(f"building the shipped models: `emoreact {' '.join(args)}` "
+                                 f"failed: {last}")
+        dest.mkdir(parents=True, exist_ok=True)
+        written = []
+        for name, (run, file) in PRODUCTS.items():
+            target = dest / name
+            shutil.copyfile(runs[run] / file, target.with_suffix(".h5.partial"))
+            os.replace(target.with_suffix(".h5.partial"), target)
+            written.append(target)
+    return written

@@ -13,15 +13,17 @@ import json
 import os
 import platform
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .artefacts import read_artefact, read_header
+from .registry import ARTEFACTS, ArtefactKind
 from .dataset import EXPRESSIONS, SPLITS
 from .errors import ArtefactError
 
-__all__ = ["build_report", "SECTIONS"]
+__all__ = ["RunReport", "SECTIONS", "build_report", "report_run"]
 
 
 def _rel(path: Path, start: Path) -> str:
@@ -77,7 +79,10 @@ def _relink(line: str, folder: Path, here: Path) -> str:
     return re.sub(r"(!?\[[^\]]*\])\(([^)]+)\)", fix, line)
 
 
-def _missing(what: str, command: str) -> str:
+def _missing(what: str | ArtefactKind, command: str | None = None) -> str:
+    """The line of a section whose artefact is missing (a registry kind names its maker)."""
+    if isinstance(what, ArtefactKind):
+        what, command = what.file, what.command
     return f"_Not run: `{what}` is missing — `{command}` makes it._\n"
 
 
@@ -85,10 +90,11 @@ def _missing(what: str, command: str) -> str:
 
 
 def _section_data(out: Path, here: Path) -> str:
-    path = out / "dataset.h5"
+    kind = ARTEFACTS["dataset"]
+    path = kind.path(out)
     if not path.is_file():
-        return _missing("dataset.h5", "emoreact prepare")
-    art = read_artefact(path, "emoreact.dataset", names=["split", "subject", "label", "level",
+        return _missing(kind)
+    art = read_artefact(path, kind, names=["split", "subject", "label", "level",
                                                            "glasses"])
     a = art.attrs
     split, subject, label = art["split"], art["subject"], art["label"]
@@ -109,10 +115,11 @@ def _section_data(out: Path, here: Path) -> str:
 
 
 def _section_aam(out: Path, here: Path) -> str:
-    path = out / "features.h5"
+    kind = ARTEFACTS["features"]
+    path = kind.path(out)
     if not path.is_file():
-        return _missing("features.h5", "emoreact fit-aam")
-    art = read_artefact(path, "emoreact.features",
+        return _missing(kind)
+    art = read_artefact(path, kind,
                         names=[n for n in ("split", "detected", "converged", "time_ms", "nme",
                                            "iterations") if n in _names(path)])
     split, det, conv = art["split"], art["detected"], art["converged"]
@@ -152,8 +159,9 @@ _SEED_TABLE_NOTE = ("Seed 000 reports Table 1 (backprop) 55–68 % and Table 2 (
 
 
 def _section_train(out: Path, here: Path) -> str:
-    models = [(m, out / f) for m, f in (("de", "model.h5"), ("backprop", "model_backprop.h5"),
-                                         ("hybrid", "model_hybrid.h5"))]
+    from .emotion import SWEEP_FOLDER, model_file
+
+    models = [(m, out / model_file(m)) for m in ("de", "backprop", "hybrid")]
     rows = ["| method | architecture | held-out MAE | success % | 3-class % | train s |",
             "|---|---|---|---|---|---|"]
     any_model = False
@@ -161,7 +169,7 @@ def _section_train(out: Path, here: Path) -> str:
         if not path.is_file():
             continue
         any_model = True
-        art = read_artefact(path, "emoreact.model", names=[])
+        art = read_artefact(path, ARTEFACTS["model"], names=[])
         m = art.attrs.get("metrics") or {}
         test = m.get("test", {}) if isinstance(m, dict) else {}
         arch = art.attrs.get("architecture") or {}
@@ -172,15 +180,15 @@ def _section_train(out: Path, here: Path) -> str:
                     f"{_fmt(test.get('success'), 1)} | {_fmt(test.get('accuracy3'), 1)} | "
                     f"{_fmt(info.get('train_seconds'), 1)} |")
     text = []
-    text.append("\n".join(rows) if any_model else _missing("model.h5", "emoreact train"))
+    text.append("\n".join(rows) if any_model else _missing(ARTEFACTS["model"]))
     text.append("")
     text.append(_SEED_TABLE_NOTE)
-    verdict = _tables_verdict(out / "train_sweep")
+    verdict = _tables_verdict(out / SWEEP_FOLDER)
     if verdict:
         text += ["", verdict]
     text.append("")
-    sweeps = _include_md(out / "train_sweep", here, ["table1", "table2", "compare"])
-    text.append(sweeps or _missing("train_sweep/", "emoreact train --sweep table1|table2"))
+    sweeps = _include_md(out / SWEEP_FOLDER, here, ["table1", "table2", "compare"])
+    text.append(sweeps or _missing(f"{SWEEP_FOLDER}/", "emoreact train --sweep table1|table2"))
     return "\n".join(text)
 
 
@@ -226,16 +234,17 @@ def _section_xinren(out: Path, here: Path) -> str:
              for p in folders]
     parts = [p for p in parts if p]
     if not parts:
-        return _missing("xinren tables", "emoreact xinren collect && emoreact xinren fit-fk && "
-                                         "emoreact xinren imitate")
+        return _missing("xinren tables", " && ".join(
+            ARTEFACTS[k].command for k in ("xinren_samples", "xinren_fk", "xinren_imitation")))
     return "\n\n".join(parts)
 
 
 def _section_trajectory(out: Path, here: Path) -> str:
-    path = out / "trajectories.h5"
+    kind = ARTEFACTS["trajectories"]
+    path = kind.path(out)
     if not path.is_file():
-        return _missing("trajectories.h5", "emoreact trajectory build")
-    art = read_artefact(path, "emoreact.trajectories",
+        return _missing(kind)
+    art = read_artefact(path, kind,
                         names=["levels", "kind", "duration", "nominal_duration", "retimed", "ok",
                                "joint_names", "peak_torque", "margins/torque_peak",
                                "margins/torque_rms", "margins/velocity", "margins/position",
@@ -272,15 +281,16 @@ def _section_trajectory(out: Path, here: Path) -> str:
 
 def _section_react(out: Path, here: Path) -> str:
     root = out / "react"
-    runs = sorted(p for p in root.glob("*/reaction.h5")) if root.is_dir() else []
+    kind = ARTEFACTS["reaction"]
+    runs = sorted(p for p in root.glob(f"*/{kind.file}")) if root.is_dir() else []
     if not runs:
-        return _missing("react/<video>/reaction.h5", "emoreact react VIDEO")
+        return _missing(f"react/<video>/{kind.file}", kind.command)
     rows = ["| video | frames | face found | perception frames/s | smoothed level mean ± sd "
             "(5–95 %) | MAE vs truth | HOAP-3 gestures (all verified?) | XIN-REN G^S / G^T / G^D |",
             "|---|---|---|---|---|---|---|---|"]
     figs = []
     for path in runs:
-        art = read_artefact(path, "emoreact.reaction", None,
+        art = read_artefact(path, kind.schema, None,
                             names=["face_found", "smoothed_level", "gestures/kind",
                                    "gestures/ok"])
         a = art.attrs
@@ -310,14 +320,37 @@ def _section_bench(out: Path, here: Path) -> str:
         return ("_No benchmark results under `outputs/bench/`: `make bench` runs the bench/ "
                 "scripts (emoreact against menpofit, dlib, scipy and Pinocchio's "
                 "rneaInParallel) and stores their JSON there._\n")
+    rows = ["| bench | ratio | value |", "|---|---|---|"]
     parts = []
     for f in files:
         try:
             data = json.loads(f.read_text(encoding="utf-8"))
         except json.JSONDecodeError:
+            rows.append(f"| {f.stem} | (not valid JSON: the script did not finish) | |")
             continue
-        parts.append(f"**{f.stem}**\n\n```json\n{json.dumps(data, indent=1)[:4000]}\n```")
-    return "\n\n".join(parts)
+        found = list(_ratios(data))
+        rows += [f"| {f.stem} | `{k}` | {_fmt(v)} |" for k, v in found] or \
+            [f"| {f.stem} | (no ratio in its JSON) | |"]
+        parts.append(f"<details><summary>{f.stem}: full JSON</summary>\n\n```json\n"
+                     f"{json.dumps(data, indent=1)[:4000]}\n```\n</details>")
+    return "\n\n".join(["Every ratio the bench scripts printed (emoreact over its peer on the "
+                          "same work in one run; > 1 is emoreact faster or better where the name "
+                          "says so):", "\n".join(rows), *parts])
+
+
+def _ratios(data, prefix: str = ""):
+    """``(dotted key, value)`` of every number whose key names a ratio, depth first."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if "ratio" in str(k).lower() and isinstance(v, (int, float)) and \
+                    not isinstance(v, bool):
+                yield key, v
+            else:
+                yield from _ratios(v, key)
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            yield from _ratios(v, f"{prefix}[{i}]")
 
 
 SECTIONS: list[tuple[str, Callable[[Path, Path], str]]] = [
@@ -366,3 +399,48 @@ def build_report(out: str | os.PathLike, report_dir: str | os.PathLike | None = 
             lines.append(f"_Could not read this stage's artefacts: {exc}_")
         lines.append("")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class RunReport:
+    """A run's REPORT.md text, and where its figure links point from.
+
+    Attributes
+    ----------
+    text : str
+        The Markdown.
+    folder : Path
+        The folder REPORT.md belongs in (links are relative to it).
+    """
+
+    text: str
+    folder: Path
+
+    def write(self, path: str | os.PathLike | None = None) -> Path:
+        """Write the report atomically (default ``<folder>/REPORT.md``); returns the path."""
+        target = Path(path) if path is not None else self.folder / "REPORT.md"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        partial = target.with_name(target.name + ".partial")
+        partial.write_text(self.text, encoding="utf-8")
+        os.replace(partial, target)
+        return target
+
+    def summary(self, path: str | os.PathLike) -> str:
+        return f"report: wrote {path} ({len(self.text.splitlines())} lines)"
+
+
+def report_run(*, out: str | os.PathLike, folder: str | os.PathLike | None = None,
+               started: float | None = None) -> RunReport:
+    """The report of the run under ``out`` (nothing is re-run: every section reads artefacts).
+
+    Parameters
+    ----------
+    out : path-like
+        The run's output folder.
+    folder : path-like, optional
+        Where REPORT.md will live (default ``<out>/reproduce``).
+    started : float, optional
+        POSIX time the run started, for the wall-time line.
+    """
+    here = Path(folder) if folder is not None else Path(out) / "reproduce"
+    return RunReport(text=build_report(out, here, started=started), folder=here)

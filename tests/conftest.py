@@ -8,10 +8,10 @@ import pytest
 @pytest.fixture(scope="session")
 def synthetic_dataset():
     """12 synthetic subjects x 10 images, 128x128 grey, seed 0 (a FaceDataset; do not modify)."""
-    from emoreact.pipeline.faces import render_dataset
+    from emoreact.pipeline.faces import PrepareSettings, render_dataset
 
-    cfg = {"subjects": 12, "images_per_subject": 10, "image_size": 128, "color": False}
-    return render_dataset(cfg, np.random.default_rng(0))
+    settings = PrepareSettings(subjects=12, images_per_subject=10, image_size=128, color=False)
+    return render_dataset(settings=settings, rng=np.random.default_rng(0))
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,5 @@
-"""AAM stage (issue 3): warps, model, PCA, fitting, detection failures, features, CLI errors."""
+"""AAM stage (issue 3): warps, model, PCA, fitting, detection failures, features, CLI errors;
+settings, the fitter's workspace and algorithm classes, the stage function (issue 15)."""
 
 from __future__ import annotations
 
@@ -11,11 +12,15 @@ from click.testing import CliRunner
 
 from emoreact.cli.main import cli
 from emoreact.pipeline import aam
-from emoreact.pipeline.artefacts import read_artefact, write_artefact
-from emoreact.pipeline.dataset import write_dataset
+from emoreact.pipeline.aam import FitAAMSettings
+from emoreact.pipeline.artefacts import artefact_differences, read_artefact, write_artefact
+from emoreact.pipeline.dataset import read_dataset, write_dataset
+from emoreact.pipeline.errors import ConfigError
+from emoreact.pipeline.registry import ARTEFACTS
+from emoreact.pipeline.streams import stream
 
-SMALL = {"candidates": ["poic", "aic", "sdm"], "select_faces": 12, "sdm_perturbations": 4,
-         "sdm_stages": 2, "box_max_faces": 60}
+SMALL = FitAAMSettings(candidates=["poic", "aic", "sdm"], select_faces=12, sdm_perturbations=4,
+                       sdm_stages=2, box_max_faces=60)
 
 
 @pytest.fixture(scope="module")
@@ -89,8 +94,8 @@ def test_shape_model_keeps_variance(split, model):
 
 def test_combined_model_reproduces_training_faces(split):
     ds, tr, va, _ = split
-    cfg = {**SMALL, "candidates": ["poic"], "appearance_variance": 1.0, "shape_variance": 0.999,
-           "max_shape_modes": 100, "texture_variance": 0.9999}
+    cfg = SMALL.replace(candidates=["poic"], appearance_variance=1.0, shape_variance=0.999,
+                        max_shape_modes=100, texture_variance=0.9999)
     m = aam.build_aam(ds.images[tr[:40]], ds.landmarks[tr[:40]], cfg, np.random.default_rng(0))
     sm = m.scales[-1]
     for i in tr[:5]:
@@ -99,7 +104,7 @@ def test_combined_model_reproduces_training_faces(split):
         face = ds.images[i].astype(np.float32)
         k = m.diagonal / aam._fit.shape_diagonal(truth)
         im, kx, ky = aam._fit.level_image(face, k)
-        g = aam.normalise_texture(aam.sample_texture(im, sm.frame, aam._fit._to_level(truth, kx, ky)).ravel())
+        g = aam.normalise_texture(aam.sample_texture(im, sm.frame, aam._fit.to_level(truth, kx, ky)).ravel())
         b_g = sm.tex_modes.T @ (g - sm.tex_mean)
         c = m.appearance_params(b_s, b_g)
         shape, tex = m.from_appearance(c)                   # Equ. 6-7
@@ -138,7 +143,7 @@ def test_any_point_count_and_colour(split):
     keep = np.setdiff1d(np.arange(17, 68), [27, 60, 64])
     assert keep.size == 48
     colour = np.stack([cv2.cvtColor(im, cv2.COLOR_GRAY2BGR) for im in ds.images[tr]])
-    cfg = {**SMALL, "candidates": ["sdm"], "colour": True}
+    cfg = SMALL.replace(candidates=["sdm"], colour=True)
     m = aam.build_aam(colour, ds.landmarks[tr][:, keep], cfg, np.random.default_rng(2))
     assert m.n_points == 48 and m.channels == 3
     assert m.scales[-1].tex_mean.size == 3 * m.scales[-1].frame.n_pixels
@@ -251,7 +256,7 @@ def test_cli_writes_features_and_reports_no_face(tmp_path, synthetic_dataset):
     res = runner.invoke(cli, ["--out", str(out), "--config", str(_small_config(tmp_path)), "fit-aam"])
     assert res.exit_code == 0, res.output
     assert "no face found in" in res.output
-    f = read_artefact(out / "features.h5", "emoreact.features")
+    f = read_artefact(out / "features.h5", ARTEFACTS["features"])
     n = ds.n
     for name, shape in (("landmarks", (n, 68, 2)), ("residual", (n,)), ("converged", (n,)),
                         ("detected", (n,)), ("iterations", (n,)), ("time_ms", (n,)),
@@ -274,7 +279,7 @@ def test_cli_writes_features_and_reports_no_face(tmp_path, synthetic_dataset):
     res = runner.invoke(cli, ["--out", str(out), "fit-aam", "--model", str(out / "aam.h5"),
                               "--data", str(other / "dataset.h5"), "--algorithm", "sdm,poic"])
     assert res.exit_code == 0, res.output
-    g = read_artefact(other / "features.h5", "emoreact.features")
+    g = read_artefact(other / "features.h5", ARTEFACTS["features"])
     assert g["landmarks"].shape[0] == len(te)
     assert [p["algorithm"] for p in g.attrs["plan"]] == ["sdm", "poic"]
     assert (out / "aam.h5").stat().st_mtime_ns == before
@@ -285,10 +290,11 @@ def test_cli_one_line_errors(tmp_path, synthetic_dataset_h5):
     res = runner.invoke(cli, ["--out", str(tmp_path / "empty"), "fit-aam"])
     assert res.exit_code == 1
     assert res.output.strip().count("\n") == 0 and "no such data set" in res.output
-    bad = write_artefact(tmp_path / "dataset.h5", "emoreact.model", {"x": np.zeros(3)})
+    bad = write_artefact(tmp_path / "dataset.h5", ARTEFACTS["model"], {"x": np.zeros(3)})
     res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam"])
     assert res.exit_code == 1 and res.output.strip().count("\n") == 0
-    assert "expected schema 'emoreact.dataset'" in res.output and "Traceback" not in res.output
+    assert f"expected schema '{ARTEFACTS['dataset'].schema}'" in res.output
+    assert "Traceback" not in res.output
     res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam", "--model", str(tmp_path / "none.h5"),
                               "--data", str(bad)])
     assert res.exit_code == 1 and res.output.strip().count("\n") == 0
@@ -297,4 +303,167 @@ def test_cli_one_line_errors(tmp_path, synthetic_dataset_h5):
     res = runner.invoke(cli, ["--out", str(tmp_path), "fit-aam", "--model", str(bad),
                               "--data", str(synthetic_dataset_h5)])
     assert res.exit_code == 1 and res.output.strip().count("\n") == 0
-    assert "expected schema 'emoreact.aam'" in res.output
+    assert f"expected schema '{ARTEFACTS['aam'].schema}'" in res.output
+
+
+# ------------------------------------------------------------------ issue 15: settings, workspace
+
+def test_settings_refuse_bad_values_and_unknown_keys():
+    with pytest.raises(ConfigError, match="scales"):
+        FitAAMSettings(scales=(1.0, 0.5))
+    with pytest.raises(ConfigError, match="candidates"):
+        FitAAMSettings(candidates=("poic", "lk"))
+    with pytest.raises(ConfigError, match="algorithm"):
+        FitAAMSettings(algorithm="poic,wiberg")
+    with pytest.raises(ConfigError, match="tolerance"):
+        FitAAMSettings(tolerance="zero")
+    with pytest.raises(ConfigError, match="features"):
+        FitAAMSettings(features="sift")
+    with pytest.raises(ConfigError, match="image_diagonal"):
+        FitAAMSettings(image_diagonal=10.0)
+    with pytest.raises(ConfigError, match=r"unknown config key.*'nope'"):
+        FitAAMSettings.from_config({"nope": 1})
+    with pytest.raises(TypeError, match="FitAAMSettings"):
+        aam.build_aam(np.zeros((3, 8, 8), np.uint8), np.zeros((3, 3, 2)), {"scales": [1.0]},
+                      np.random.default_rng(0))
+    s = FitAAMSettings(max_texture_modes=30, sdm_spread=[0.1, 2, 0.1])
+    # values are kept as given (an int stays an int): the stored config text does not change
+    assert s.as_config()["sdm_spread"] == [0.1, 2, 0.1]
+    assert set(s.build_config()) == set(FitAAMSettings.keys()) - {"algorithm", "overlay_faces"}
+    assert s.detector == aam.HaarDetector(1.05, 4, 0.2)
+    assert s.plan_names() is None and s.replace(algorithm="sdm, poic").plan_names() == ("sdm", "poic")
+
+
+def test_fit_plan_names_classes_through_one_table(model, model_b):
+    steps = aam.plan_steps([{"algorithm": "sdm", "iterations": 3},
+                            {"algorithm": "aic", "iterations": 8}], 2)
+    assert steps == [(aam.RegressionCascade, 3), (aam.AlternatingIC, 8)]
+    assert issubclass(aam.ProjectOutIC, aam.InverseCompositional)
+    assert issubclass(aam.AlternatingIC, aam.InverseCompositional)
+    assert {c.name: c for c in aam.ALGORITHMS.values()} == aam.ALGORITHMS
+    with pytest.raises(ConfigError, match="unknown AAM fitting algorithm"):
+        aam.plan_steps([{"algorithm": "lk", "iterations": 3}] * 2, 2)
+    with pytest.raises(ConfigError, match="2 scales"):
+        aam.plan_steps([{"algorithm": "aic", "iterations": 3}], 2)
+    plan = aam.fit_plan(model, SMALL.replace(algorithm="sdm,aic"))
+    assert plan == [{"algorithm": "sdm", "iterations": 2}, {"algorithm": "aic", "iterations": 8}]
+    with pytest.raises(ConfigError, match="one per scale"):
+        aam.fit_plan(model, SMALL.replace(algorithm="sdm,aic,poic"))
+    with pytest.raises(ConfigError, match="no regression cascade"):     # before any fit
+        aam.fit_plan(model_b, SMALL.replace(algorithm="sdm"))
+    assert aam.fit_plan(model_b, SMALL.replace(algorithm="aic")) == [
+        {"algorithm": "aic", "iterations": 8}]
+
+
+def test_inverse_compositional_loop_runs_any_update(split, model):
+    """The shared loop: one update per iteration, stops at ``tol`` or the limit; the update's
+    step is composed onto the shape and projected."""
+    ds, _, _, te = split
+    lv = model.workspace.levels[-1]
+    truth = ds.landmarks[te[0]].astype(np.float64)
+    img = ds.images[te[0]].astype(np.float32)
+    s0, *_ = lv.project(truth, 3.0)
+
+    calls = []
+
+    class Still(aam.InverseCompositional):
+        name = "still"
+
+        @staticmethod
+        def update(lv, g):
+            calls.append(g.shape)
+            return np.zeros(lv.B.shape[1])
+
+    s, n = Still.fit(lv, img, s0, 20, 3.0, np.inf)         # any step is below tol: one iteration
+    assert n == 1 and calls == [lv.A0.shape]
+    s, n = Still.fit(lv, img, s0, 7, 3.0, 0.0)             # none is: all of them
+    assert n == 7 and len(calls) == 8
+
+    class Shift(aam.InverseCompositional):
+        name = "shift"
+
+        @staticmethod
+        def update(lv, g):
+            return -lv.B.T @ np.tile([0.25, 0.0], lv.P)      # a quarter frame pixel right
+
+    s, n = Shift.fit(lv, img, s0, 4, 3.0, 0.0)
+    dx, dy = (s - s0).mean(axis=0)                         # the frame is about image-sized here
+    assert n == 4 and 0.8 < dx < 1.25 and abs(dy) < 0.15
+    # project-out IC through the same loop is what fit_aam runs
+    s_po, n_po = aam.ProjectOutIC.fit(lv, img, s0 + [2.0, 1.0], 20, 3.0, 0.05)
+    assert aam.nme(s_po, truth) < aam.nme(s0 + [2.0, 1.0], truth)
+
+
+@pytest.fixture(scope="module")
+def model_b(split):
+    ds, tr, _, _ = split
+    return aam.build_aam(ds.images[tr[:40]], ds.landmarks[tr[:40]],
+                         FitAAMSettings(scales=[1.0], candidates=["poic"], diagonal=70.0,
+                                        select_faces=4, box_max_faces=20),
+                         np.random.default_rng(5))
+
+
+def test_two_models_have_their_own_workspaces(split, model, model_b):
+    import copy
+
+    ds, _, _, te = split
+    img = ds.images[te[3]]
+    init = ds.landmarks[te[3]].astype(np.float64) + [2.5, -1.5]
+    first = aam.fit_aam(model, img, init)
+    ws_a, ws_b = model.workspace, model_b.workspace
+    assert ws_a is model.workspace and ws_a.model is model and ws_b.model is model_b
+    assert len(ws_a.levels) == 2 and len(ws_b.levels) == 1
+    for la in ws_a.levels:
+        for lb in ws_b.levels:
+            for name in ("W", "A0", "A", "Ap", "R", "dwx", "s0", "lim"):
+                assert not np.shares_memory(getattr(la, name), getattr(lb, name)), name
+    other = aam.fit_aam(model_b, img, init)                  # fitting B leaves A as it was
+    again = aam.fit_aam(model, img, init)
+    np.testing.assert_array_equal(first.landmarks, again.landmarks)
+    assert first.residual == again.residual
+    assert other.landmarks.shape == first.landmarks.shape
+    with pytest.raises(ValueError, match="another model"):
+        aam.fit_aam(model_b, img, init, workspace=ws_a)
+    twin = copy.copy(model)                                  # a copy builds its own
+    assert twin.workspace is not ws_a and twin.workspace.model is twin
+    np.testing.assert_array_equal(aam.fit_aam(twin, img, init).landmarks, first.landmarks)
+
+
+def _tiny_config(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text("[fit_aam]\nscales = [1.0]\ncandidates = [\"poic\", \"sdm\"]\nselect_faces = 4\n"
+                 "box_max_faces = 16\noverlay_faces = 2\nsdm_perturbations = 2\nsdm_stages = 1\n")
+    return p
+
+
+def test_library_call_and_cli_write_the_same_artefacts(tmp_path, synthetic_dataset_h5):
+    import tomllib
+
+    config = _tiny_config(tmp_path)
+    out = tmp_path / "cli"
+    out.mkdir()
+    (out / "dataset.h5").write_bytes(synthetic_dataset_h5.read_bytes())
+    res = CliRunner().invoke(cli, ["--quiet", "--seed", "3", "--out", str(out), "--config",
+                                   str(config), "fit-aam"])
+    assert res.exit_code == 0, res.output
+    settings = FitAAMSettings.from_config(tomllib.loads(config.read_text())["fit_aam"])
+    result = aam.build_and_fit(dataset=read_dataset(synthetic_dataset_h5), settings=settings,
+                               rng_build=stream(3, "fit_aam.build"),
+                               rng_figure=stream(3, "fit_aam.figure"))
+    lib = tmp_path / "lib"
+    written = result.write(lib / "aam.h5", lib / "features.h5", seed=3,
+                           inputs=[synthetic_dataset_h5])
+    assert {p.name for p in written} == {"aam.h5", "aam_model.png", "features.h5", "aam_fits.png"}
+    assert artefact_differences(out / "aam.h5", lib / "aam.h5") == []
+    assert artefact_differences(out / "features.h5", lib / "features.h5") == []
+    f = read_artefact(lib / "features.h5", ARTEFACTS["features"])
+    np.testing.assert_array_equal(f["landmarks"], result.arrays["landmarks"])
+    assert f.attrs["plan"] == result.model.plan and len(result.model.plan) == 1
+    assert result.summary().startswith(f"fit-aam: {result.n} faces, ")
+    assert result.summary().endswith(f"-> {lib / 'features.h5'}")
+    # a given model is fitted, not rebuilt or written
+    again = aam.build_and_fit(dataset=read_dataset(synthetic_dataset_h5), settings=settings,
+                              rng_build=stream(3, "fit_aam.build"), model=result.model)
+    assert not again.built
+    assert again.write(lib / "aam.h5", tmp_path / "again.h5")[0].name == "again.h5"
+    np.testing.assert_array_equal(again.arrays["landmarks"], result.arrays["landmarks"])

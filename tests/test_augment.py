@@ -2,6 +2,7 @@
 importer's subject rule. Faces here are drawn: dots at known landmark positions on a textured
 background, so every check is against exact truth."""
 
+import tomllib
 from dataclasses import replace
 
 import cv2
@@ -10,13 +11,14 @@ import pytest
 from click.testing import CliRunner
 
 from emoreact.cli.main import cli
-from emoreact.pipeline.augment import (AugmentSettings, augment_faces, expression_target,
-                                       jitter_face, mirror_face, transfer_expression)
-from emoreact.pipeline.config import load_config
+from emoreact.pipeline.artefacts import artefact_differences
+from emoreact.pipeline.augment import (augment_faces, expression_target, jitter_face, mirror_face,
+                                       transfer_expression)
 from emoreact.pipeline.dataset import EXPRESSIONS, FaceDataset, read_dataset, subject_split
 from emoreact.pipeline.errors import ConfigError
-from emoreact.pipeline.faces import MIRROR, level_label, load_shape_model
+from emoreact.pipeline.faces import MIRROR, PrepareSettings, level_label, load_shape_model
 from emoreact.pipeline.importers import import_dataset, subject_key
+from emoreact.pipeline.streams import stream
 
 SIZE = 128
 #: well-separated landmarks, closed under the mirror permutation: jaw ends and chin, brow ends,
@@ -24,8 +26,10 @@ SIZE = 128
 DOTS = np.array([0, 16, 8, 17, 26, 30, 36, 45, 48, 54, 57])
 
 
-def _settings(**kw) -> AugmentSettings:
-    return replace(AugmentSettings.from_config(load_config()["prepare"]), **kw)
+def _settings(copies: int = 1, image_size: int = 128, **kw) -> PrepareSettings:
+    """The default ``[prepare]`` settings with ``augment = copies`` and ``augment_<key>`` = kw."""
+    return PrepareSettings(augment=copies, image_size=image_size,
+                           **{f"augment_{k}": v for k, v in kw.items()})
 
 
 def _shape(iod=34.0, centre=(64.0, 66.0)) -> np.ndarray:
@@ -111,8 +115,8 @@ def test_landmarks_stay_exact_under_jitter():
 
 def test_augmented_rows_have_exact_landmarks():
     ds = _dataset()
-    aug = augment_faces(ds, copies=3, rng=np.random.default_rng(5),
-                        settings=_settings(photometric=False, expression_fraction=0.0))
+    aug = augment_faces(ds, rng=np.random.default_rng(5),
+                        settings=_settings(3, photometric=False, expression_fraction=0.0))
     assert aug.n == ds.n * 4 and aug.images.shape[1:] == ds.images.shape[1:]
     assert any("mirror" in n for n in aug.names[ds.n:])
     for j in range(ds.n, aug.n):
@@ -154,8 +158,8 @@ def test_expression_transfer_moves_mouth_corners_and_only_the_face():
 
 def test_expression_rows_get_the_target_level_and_class():
     ds = _dataset()
-    aug = augment_faces(ds, copies=4, rng=np.random.default_rng(2),
-                        settings=_settings(expression_fraction=1.0, levels=[1.0, 5.0]))
+    aug = augment_faces(ds, rng=np.random.default_rng(2),
+                        settings=_settings(4, expression_fraction=1.0, levels=[1.0, 5.0]))
     new = slice(ds.n, aug.n)
     assert set(aug.level[new].tolist()) <= {1.0, 5.0} and len(set(aug.level[new].tolist())) == 2
     np.testing.assert_array_equal(aug.label[new], level_label(aug.level[new]))
@@ -165,8 +169,8 @@ def test_expression_rows_get_the_target_level_and_class():
     assert aug.attrs["augment"]["source_level_assumed"] == 3.0
     assert "neutral" in aug.attrs["augment"]["note"]
     # without expression transfer the source's unknown level and class stay
-    plain = augment_faces(ds, copies=2, rng=np.random.default_rng(2),
-                          settings=_settings(expression_fraction=0.0))
+    plain = augment_faces(ds, rng=np.random.default_rng(2),
+                          settings=_settings(2, expression_fraction=0.0))
     assert np.isnan(plain.level).all() and (plain.label == -1).all()
 
 
@@ -175,7 +179,7 @@ def test_expression_rows_get_the_target_level_and_class():
 
 def test_copies_keep_subject_and_split_and_originals_come_first():
     ds = _dataset()
-    aug = augment_faces(ds, copies=3, rng=np.random.default_rng(0), settings=_settings())
+    aug = augment_faces(ds, rng=np.random.default_rng(0), settings=_settings(3))
     src = np.repeat(np.arange(ds.n), 3)
     np.testing.assert_array_equal(aug.subject[ds.n:], ds.subject[src])
     np.testing.assert_array_equal(aug.split[ds.n:], ds.split[src])
@@ -189,12 +193,12 @@ def test_copies_keep_subject_and_split_and_originals_come_first():
     meta = aug.attrs["augment"]
     assert meta["copies"] == 3 and meta["n_original"] == ds.n and meta["n_augmented"] == 3 * ds.n
     assert meta["jitter"] == [0.05, 8.0, 0.04] and meta["mirror"] is True
-    assert augment_faces(ds, copies=0, rng=np.random.default_rng(0), settings=_settings()) is ds
+    assert augment_faces(ds, rng=np.random.default_rng(0), settings=_settings(0)) is ds
 
 
 def test_same_seed_same_arrays_other_seed_differs():
     ds = _dataset()
-    a, b, c = (augment_faces(ds, copies=2, rng=np.random.default_rng(s), settings=_settings())
+    a, b, c = (augment_faces(ds, rng=np.random.default_rng(s), settings=_settings(2))
                for s in (7, 7, 8))
     for name in ("images", "landmarks", "level", "label", "pose", "box", "names"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
@@ -204,8 +208,8 @@ def test_same_seed_same_arrays_other_seed_differs():
 def test_photometric_keeps_landmarks_and_shape_in_colour():
     ds = _dataset(n_faces=2)
     ds = replace(ds, images=np.repeat(ds.images[..., None], 3, axis=3))
-    aug = augment_faces(ds, copies=3, rng=np.random.default_rng(1),
-                        settings=_settings(mirror=False, jitter=[0.0, 0.0, 0.0],
+    aug = augment_faces(ds, rng=np.random.default_rng(1),
+                        settings=_settings(3, mirror=False, jitter=[0.0, 0.0, 0.0],
                                            expression_fraction=0.0))
     assert aug.images.shape == (8, SIZE, SIZE, 3)
     np.testing.assert_array_equal(aug.landmarks[2:], np.repeat(ds.landmarks, 3, axis=0))
@@ -223,31 +227,37 @@ def test_photometric_keeps_landmarks_and_shape_in_colour():
     ("augment_levels", ["happy"], "augment_levels"),
     ("augment_expression_fraction", 1.5, "augment_expression_fraction"),
     ("augment_mirror", 1, "augment_mirror"),
+    ("augment", -1, "whole number"),
+    ("augment", 2.0, "whole number"),
 ])
 def test_bad_settings_are_config_errors_naming_the_key(key, value, words):
-    cfg = dict(load_config()["prepare"], **{key: value})
     with pytest.raises(ConfigError, match=words):
-        AugmentSettings.from_config(cfg)
+        PrepareSettings.from_config({key: value})
+
+
+def test_the_augment_view_reads_the_prepare_keys_as_floats():
+    view = PrepareSettings(augment_levels=[1, 5], augment_jitter=[0, 8, 0]).augmentation
+    assert view.levels == (1.0, 5.0) and all(isinstance(v, float) for v in view.levels)
+    assert view.jitter == (0.0, 8.0, 0.0) and view.any_jitter
+    assert view.to_attrs() == {"mirror": True, "jitter": [0.0, 8.0, 0.0], "photometric": True,
+                               "levels": [1.0, 5.0], "expression_fraction": 0.5}
+    assert not PrepareSettings(augment_mirror=False,
+                               augment_expression_fraction=0).augmentation.needs_68_points
 
 
 def test_impossible_augmentations_are_config_errors():
     ds = _dataset(n_faces=2)
-    with pytest.raises(ConfigError, match="augment must be a whole number"):
-        augment_faces(ds, copies=-1, rng=np.random.default_rng(0), settings=_settings())
     with pytest.raises(ConfigError, match="every operation is off"):
-        augment_faces(ds, copies=1, rng=np.random.default_rng(0),
-                      settings=_settings(mirror=False, jitter=[0, 0, 0], photometric=False,
+        augment_faces(ds, rng=np.random.default_rng(0),
+                      settings=_settings(1, mirror=False, jitter=[0, 0, 0], photometric=False,
                                          expression_fraction=0.0))
     with pytest.raises(ConfigError, match="augment_levels is empty"):
         _settings(levels=[])
-    cfg = {k: v for k, v in load_config()["prepare"].items() if k != "augment_levels"}
-    with pytest.raises(ConfigError, match="augment_levels"):
-        AugmentSettings.from_config(cfg)
     few = replace(ds, landmarks=ds.landmarks[:, :58], markup="imm58")
     with pytest.raises(ConfigError, match="68-point"):
-        augment_faces(few, copies=1, rng=np.random.default_rng(0), settings=_settings())
-    ok = augment_faces(few, copies=1, rng=np.random.default_rng(0),
-                       settings=_settings(mirror=False, expression_fraction=0.0))
+        augment_faces(few, rng=np.random.default_rng(0), settings=_settings(1))
+    ok = augment_faces(few, rng=np.random.default_rng(0),
+                       settings=_settings(1, mirror=False, expression_fraction=0.0))
     assert ok.n == 4 and ok.n_points == 58
 
 
@@ -282,9 +292,17 @@ def test_prepare_augment_through_the_cli(tmp_path):
     again = run("--out", out, "--seed", 3, "prepare", "--source", "pts", folder, "--size", 64,
                 "--augment", 2)
     assert again.exit_code == 0 and "is current" in again.output
-    # a plain import does not depend on the augment_* keys, an augmented one stores them
+    # the library call with the CLI's settings and streams writes the same artefact
+    lib = import_dataset(kind="pts", folder=str(folder), settings=_settings(2, image_size=64),
+                         rng=stream(3, "prepare.faces"), augment_rng=stream(3, "prepare.augment"))
+    lib.write(tmp_path / "lib" / "dataset.h5", seed=3)
+    assert artefact_differences(out / "dataset.h5", tmp_path / "lib" / "dataset.h5") == []
+    # an augmented import stores the augment_* keys, a plain one does not depend on them
     from emoreact.pipeline.artefacts import read_header
     assert "augment_jitter" in read_header(out / "dataset.h5")["config"]
+    assert run("--out", tmp_path / "plain", "prepare", "--source", "pts", folder).exit_code == 0
+    plain = tomllib.loads(read_header(tmp_path / "plain" / "dataset.h5")["config"])["prepare"]
+    assert not any(k.startswith("augment") for k in plain)
     for bad, words in [(["prepare", "--augment", 2], "needs landmarked real faces"),
                        (["prepare", "--source", "pts", folder, "--augment", -2], "whole number")]:
         res = run("--out", tmp_path / "bad", *bad)
@@ -313,7 +331,8 @@ def test_pts_import_groups_lfw_names_into_subjects(tmp_path):
                                     "x_John_Salley_000183_02159543_face0",
                                     "x_Ann_Lee_0001_face0", "y_2008_001009_face0",
                                     "y_2008_001009_face1", "y_2008_001010_face0"])
-    ds = import_dataset("pts", folder, np.random.default_rng(0), size=48)
+    ds = import_dataset(kind="pts", folder=folder, settings=PrepareSettings(image_size=48),
+                        rng=np.random.default_rng(0))
     by_name = dict(zip(ds.names, ds.subject))
     assert by_name["x_John_Salley_000179_02159509_face0.png"] == \
         by_name["x_John_Salley_000183_02159543_face0.png"]

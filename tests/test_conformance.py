@@ -1,4 +1,4 @@
-"""Conformance of every stage command with DESIGN.md ("Behaviour users rely on", "Artefacts").
+"""Conformance of every stage command with the conventions every stage keeps (README, "Architecture": behaviour users rely on, artefacts).
 
 One module-scoped build runs each stage command through the real CLI three times, at small sizes:
 into folder ``a`` and folder ``b`` with seed 0 and into folder ``c`` with seed 1. Stages after the
@@ -39,7 +39,7 @@ from click.testing import CliRunner
 
 from emoreact.cli.main import cli
 from emoreact.pipeline import __version__
-from emoreact.pipeline.artefacts import file_sha256, read_artefact, write_artefact
+from emoreact.pipeline.artefacts import VOLATILE_ARRAYS, file_sha256, read_artefact, write_artefact
 from emoreact.pipeline.config import load_config, resource_path
 
 EMOREACT = Path(sys.executable).with_name("emoreact")
@@ -76,12 +76,8 @@ habib_popsize = 2
 
 UNFINISHED: set[str] = set()  # every stage is finished: a failure is a failure
 
-#: datasets that hold wall-clock measurements, which no seed can make repeatable
-WALL_CLOCK = {
-    "emoreact.features": {"time_ms", "detect_ms"},
-    "emoreact.xinren_fk": {"evaluation/fit_seconds"},
-    "emoreact.model": {"curve/time_s"},
-}
+# datasets that hold wall-clock measurements, which no seed can make repeatable, are named in one
+# place: emoreact.pipeline.artefacts.VOLATILE_ARRAYS
 
 
 def _sha(path: Path) -> str:
@@ -359,8 +355,7 @@ def _arrays(path: Path, schema: str) -> dict[str, np.ndarray]:
     if not schema:  # a plain export file: its bytes
         return {"bytes": np.frombuffer(path.read_bytes(), np.uint8)}
     art = read_artefact(path, schema)
-    skip = WALL_CLOCK.get(schema, set())
-    return {k: v for k, v in art.arrays.items() if k not in skip}
+    return {k: v for k, v in art.arrays.items() if k not in VOLATILE_ARRAYS}
 
 
 def _same(x: np.ndarray, y: np.ndarray) -> bool:
@@ -597,7 +592,9 @@ def test_installed_command_one_line_error_and_debug_traceback(build):
     res = subprocess.run(base, capture_output=True, text=True, env=env)
     assert res.returncode == 1 and res.stdout == ""
     missing = build.root / "nope.h5"
-    assert res.stderr.splitlines() == [f"emoreact: error: {missing}: no such artefact"]
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"emoreact: error: {missing}: no such artefact")
+    assert "emoreact xinren collect" in lines[0]  # the registry names the command that makes it
     res = subprocess.run(base[:1] + ["--debug"] + base[1:], capture_output=True, text=True, env=env)
     assert res.returncode == 1 and "Traceback (most recent call last)" in res.stderr
     assert res.stderr.strip().splitlines()[-1].startswith("emoreact: error: ")

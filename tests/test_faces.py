@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from emoreact.pipeline.artefacts import read_artefact
-from emoreact.pipeline.dataset import EXPRESSIONS
+from emoreact.pipeline.dataset import EXPRESSIONS, contact_sheet
 from emoreact.pipeline.errors import ConfigError
-from emoreact.pipeline.faces import (DEFAULTS, TRUTH_SCHEMA, contact_sheet, expression_landmarks,
-                                     level_landmarks, load_shape_model, make_identity,
-                                     render_dataset, render_one, render_video, sample_scene,
-                                     shape_statistics)
+from emoreact.pipeline.faces import (PrepareSettings, expression_landmarks, level_landmarks,
+                                     load_shape_model, make_identity, render_dataset, render_one,
+                                     render_video, sample_scene, shape_statistics)
+from emoreact.pipeline.registry import ARTEFACTS
 from emoreact.pipeline.faces._render import TEETH
 from emoreact.pipeline.faces._shape import build_shape_modes
 
@@ -26,7 +26,7 @@ def _clean(seed, expression=None, value=3.0, pose=(0.0, 0.0, 0.0), size=128):
     """A clean (unshaded, unblurred, noiseless) colour render on a flat green background."""
     ident = replace(make_identity(seed), glasses=0)
     rng = np.random.default_rng(seed)
-    scene = sample_scene(rng, DEFAULTS, (size, size))
+    scene = sample_scene(rng, PrepareSettings(), (size, size))
     scene.pose = np.asarray(pose, float)
     scene.sunglasses = False
     bg = np.empty((size, size, 3), np.uint8)
@@ -105,17 +105,21 @@ def test_eye_corners_brows_jaw_and_nose_sit_on_the_stored_points(seed, pose):
         assert np.abs(img[yo, xo].astype(float) - ident.skin).sum() > 14, i
 
 
+def _render(seed, **settings):
+    return render_dataset(settings=PrepareSettings(**settings), rng=np.random.default_rng(seed))
+
+
 def test_same_seed_same_arrays_and_different_seed_differs():
     cfg = {"subjects": 3, "images_per_subject": 4, "image_size": 96}
-    a = render_dataset(cfg, np.random.default_rng(11))
-    b = render_dataset(cfg, np.random.default_rng(11))
-    c = render_dataset(cfg, np.random.default_rng(12))
+    a = _render(11, **cfg)
+    b = _render(11, **cfg)
+    c = _render(12, **cfg)
     for name in ("images", "landmarks", "level", "label", "subject", "split", "pose", "glasses",
                  "box"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert not np.array_equal(a.images, c.images)
     assert a.images.shape == (12, 96, 96) and a.landmarks.shape == (12, 68, 2)
-    col = render_dataset(dict(cfg, color=True, subjects=1), np.random.default_rng(11))
+    col = _render(11, **dict(cfg, color=True, subjects=1))
     assert col.images.shape == (4, 96, 96, 3)
 
 
@@ -131,7 +135,7 @@ def _haar_hits(images, boxes):
 
 
 def test_haar_cascade_finds_at_least_95_percent_of_test_faces():
-    ds = render_dataset({"subjects": 25, "images_per_subject": 20}, np.random.default_rng(3))
+    ds = _render(3, subjects=25, images_per_subject=20)
     test = ds.indices("test")
     assert len(test) >= 100
     hits = _haar_hits(ds.images[test], ds.box[test])
@@ -225,7 +229,7 @@ def test_shipped_shape_modes_match_the_real_faces_and_generator_stats():
     real, _ = load_pts_folder(REAL)
     rebuilt = build_shape_modes(real, n_modes=model.n_modes)
     np.testing.assert_allclose(rebuilt["mean"], model.mean, atol=1e-4)
-    gen = render_dataset({"subjects": 20, "images_per_subject": 6}, np.random.default_rng(5))
+    gen = _render(5, subjects=20, images_per_subject=6)
     st = shape_statistics(gen.landmarks, real)
     assert st["mean_distance"] < 0.04  # IOD units
     assert 0.5 < st["variance_ratio"][3] < 2.0
@@ -237,12 +241,22 @@ def test_contact_sheet(synthetic_dataset, tmp_path):
     assert img.shape == (4 * (256 + 28), 4 * 256, 3)
 
 
+def test_synthetic_faces_refuse_sizes_and_augmentation_they_cannot_honour():
+    for bad, words in [({"image_size": 20}, "32..1024 for synthetic"),
+                       ({"image_size": 2048}, "32..1024 for synthetic"),
+                       ({"augment": 1}, "needs landmarked real faces")]:
+        with pytest.raises(ConfigError, match=words):
+            _render(0, subjects=1, images_per_subject=1, **bad)
+
+
 def test_video_decodes_and_truth_follows_schedule(tmp_path):
-    cfg = {"video_width": 128, "video_height": 96, "video_fps": 10.0}
-    res = render_video(tmp_path / "v.mp4", cfg, np.random.default_rng(0),
-                       schedule="0:3, 0.5:1, 1.0:5", seed=0)
-    assert res["n_frames"] == 11
-    cap = cv2.VideoCapture(str(res["video"]))
+    settings = PrepareSettings(video_width=128, video_height=96, video_fps=10.0,
+                               video_schedule="0:3, 0.5:1, 1.0:5")
+    clip = render_video(path=tmp_path / "v.mp4", settings=settings, rng=np.random.default_rng(0))
+    assert clip.n_frames == 11 and clip.summary() == "11 frames at 10 fps, levels 1.0..5.0"
+    truth_path = clip.write(seed=0)
+    assert truth_path == tmp_path / "v.h5"
+    cap = cv2.VideoCapture(str(clip.path))
     frames = []
     while True:
         ok, frame = cap.read()
@@ -251,13 +265,12 @@ def test_video_decodes_and_truth_follows_schedule(tmp_path):
         frames.append(frame)
     cap.release()
     assert len(frames) == 11 and frames[0].shape == (96, 128, 3)
-    truth = read_artefact(res["truth"], TRUTH_SCHEMA)
+    truth = read_artefact(truth_path, ARTEFACTS["video_truth"])
     np.testing.assert_allclose(truth["level"][[0, 5, 10]], [3, 1, 5], atol=1e-5)
     assert truth["landmarks"].shape == (11, 68, 2) and truth.attrs["fps"] == 10.0
+    assert truth.attrs["video"] == "v.mp4" and "augment" not in truth.config
     assert not list(tmp_path.glob("*partial*"))
-    again = render_video(tmp_path / "v2.mp4", cfg, np.random.default_rng(0),
-                         schedule="0:3, 0.5:1, 1.0:5")
-    np.testing.assert_array_equal(again["landmarks"], res["landmarks"])
-    with pytest.raises(ConfigError):
-        render_video(tmp_path / "w.mp4", cfg, np.random.default_rng(0), schedule="1:3, 2:9")
-    assert not (tmp_path / "w.mp4").exists()
+    again = render_video(path=tmp_path / "v2.mp4", settings=settings, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(again.landmarks, clip.landmarks)
+    with pytest.raises(ConfigError, match=r"levels must lie in \[1, 5\]"):
+        settings.replace(video_schedule="0:3, 2:9")

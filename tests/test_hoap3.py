@@ -12,33 +12,36 @@ import pytest
 from click.testing import CliRunner
 
 from emoreact.cli.main import cli
+from emoreact.pipeline.artefacts import artefact_differences, read_artefact
 from emoreact.pipeline.config import load_config, resource_path
-from emoreact.pipeline.errors import ConfigError, InputError, LimitViolation
+from emoreact.pipeline.errors import ArtefactError, ConfigError, InputError, LimitViolation
 from emoreact.pipeline import hoap3 as h
 from emoreact.pipeline.hoap3._urdfgen import hoap3_urdf_text
+from emoreact.pipeline.registry import ARTEFACTS
+from emoreact.pipeline.streams import stream
 
 
 @pytest.fixture(scope="module")
-def cfg():
-    return load_config()["trajectory"]
+def settings():
+    return h.TrajectorySettings()
 
 
 @pytest.fixture(scope="module")
-def robot(cfg):
-    return h.robot_and_limits(cfg)
+def robot(settings):
+    return h.robot_and_limits(settings)
 
 
 @pytest.fixture(scope="module")
-def demos(cfg):
-    return h.demonstrations(cfg, np.random.default_rng([0, 6]))
+def demos(settings):
+    return h.demonstrations(settings, stream(0, "trajectory.demonstrations"))
 
 
 @pytest.fixture(scope="module")
-def plans(robot, demos, cfg):
-    model, limits = robot
+def plans(robot, demos, settings):
+    rb, limits = robot
     out = {}
     for kind, d in demos.items():
-        out[kind] = h.plan_from_demonstration(d, model, limits, cfg)
+        out[kind] = h.plan_from_demonstration(d, rb, limits, settings)
     return out
 
 
@@ -65,7 +68,7 @@ def test_urdf_is_the_generated_one():
 
 
 def test_masses(robot):
-    model, _ = robot
+    model = robot[0].model
     assert model.nq == 10
     # upper body from [S]: torso 3.26 + 0.417, arms 2 x (0.210 + 0.234 + 0.1965 + 0.216), head
     total = sum(model.inertias[i].mass for i in range(model.njoints))  # [0] holds the fixed torso
@@ -74,7 +77,7 @@ def test_masses(robot):
 
 
 def test_hand_positions_at_known_configurations(robot):
-    model, _ = robot
+    model = robot[0].model
     sh, L = np.array([-0.035, 0.111, 0.125]), 0.111 + 0.171
     np.testing.assert_allclose(_hand(model, _q(model)), sh + [L, 0, 0], atol=1e-9)  # forward
     np.testing.assert_allclose(_hand(model, _q(model), "r"), sh * [1, -1, 1] + [L, 0, 0], atol=1e-9)
@@ -94,7 +97,7 @@ def test_hand_positions_at_known_configurations(robot):
 
 
 def test_limits(robot):
-    model, limits = robot
+    _, limits = robot
     deg = {n: (math.degrees(lo), math.degrees(hi))
            for n, lo, hi in zip(limits.names, limits.lower, limits.upper)}
     assert deg["l_shoulder_pitch"] == pytest.approx((-91, 151))
@@ -122,12 +125,91 @@ def test_load_robot_errors(tmp_path):
         h.load_robot(bad)
 
 
+def test_robot_workspaces_are_independent():
+    """Each Robot owns its model, data and RNEA pool: nothing is shared or cached between two."""
+    a, b = h.load_robot(), h.load_robot(armature=0.01)
+    assert a.model is not b.model and a.data is not b.data and a.pool is not b.pool
+    rng = np.random.default_rng(2)
+    q = rng.uniform(a.limits.lower, a.limits.upper, size=(20, a.nv))
+    v, acc = rng.normal(size=(2, 20, a.nv))
+    tau_b = h.inverse_dynamics(b, q, v, acc)
+    tau_a = h.inverse_dynamics(a, q, v, acc, threads=2)  # grows a's pool only
+    assert a.pool.size() == 2 and b.pool.size() == 1
+    # b's armature (and nothing of a's) is in b's torques: rnea adds armature * qdd
+    np.testing.assert_allclose(tau_b - tau_a, 0.01 * acc, atol=1e-12)
+    np.testing.assert_array_equal(h.inverse_dynamics(b, q, v, acc), tau_b)
+    # a third workspace with a's settings gives a's torques bit for bit, whatever ran before
+    np.testing.assert_array_equal(h.inverse_dynamics(h.load_robot(), q, v, acc), tau_a)
+    # the kinematics scratch space is per robot too
+    hand = a.model.getFrameId("l_hand")
+    pin.framesForwardKinematics(b.model, b.data, np.zeros(b.nq))
+    before = b.data.oMf[hand].translation.copy()
+    pin.framesForwardKinematics(a.model, a.data, q[0])
+    np.testing.assert_array_equal(b.data.oMf[hand].translation, before)
+    assert not np.allclose(a.data.oMf[hand].translation, before)
+    with pytest.raises(ConfigError, match="armature"):
+        h.load_robot(armature=-1.0)
+
+
+# ------------------------------------------------------------------------------------ settings
+
+
+def test_settings_defaults_are_default_toml():
+    section = load_config()["trajectory"]
+    got = h.TrajectorySettings().as_config()
+    assert got == section
+    assert {k: type(v) for k, v in got.items()} == {k: type(v) for k, v in section.items()}
+    assert h.TrajectorySettings.from_config(section) == h.TrajectorySettings()
+
+
+@pytest.mark.parametrize("bad,needle", [
+    ({"level_step": -1.0}, "level_step"),
+    ({"level_min": 4.0, "level_max": 2.0}, "level_min <= level_max"),
+    ({"level_max": 6.0}, "level_max"),
+    ({"neutral_band": [3.2, 2.8]}, "neutral_band"),
+    ({"neutral_band": [3.0]}, "neutral_band"),
+    ({"sad_duration": [8.0, 0.0]}, "sad_duration"),
+    ({"rest_arm_deg": [85.0, 8.0, 0.0]}, "rest_arm_deg"),
+    ({"torque_scale": 0.0}, "torque_scale"),
+    ({"velocity_scale": -1.0}, "velocity_scale"),
+    ({"armature": -0.1}, "armature"),
+    ({"retime_max_s": 8.0}, "retime_max_s"),  # not beyond the 8 s gesture: retiming can't start
+    ({"retime": "yes"}, "retime"),
+    ({"threads": 0}, "threads"),
+    ({"ik_substeps": 2.5}, "ik_substeps"),
+    ({"via_points": 3}, "via_points"),
+    ({"end_blend": 0.5}, "end_blend"),
+    ({"kalman_model": "xx"}, "kalman_model"),
+    ({"kalman_process_noise": 0.0}, "kalman_process_noise"),
+    ({"drop_prob": 0.5}, "drop_prob"),
+    ({"human_forearm_m": 1.2}, "human_forearm_m"),
+    ({"null_space_gain": -1.0}, "null_space_gain"),
+    ({"urdf": 3}, "urdf"),
+    ({"plot_level_sad": 0.0}, "plot_level_sad"),
+])
+def test_bad_setting_refused_at_construction(bad, needle):
+    with pytest.raises(ConfigError, match=needle):
+        h.TrajectorySettings(**bad)
+    with pytest.raises(ConfigError, match=needle):  # the same check from a config section
+        h.TrajectorySettings.from_config(dict(load_config()["trajectory"], **bad))
+
+
+def test_unknown_setting_is_an_error():
+    with pytest.raises(ConfigError, match="nope"):
+        h.TrajectorySettings.from_config({"nope": 1})
+    with pytest.raises(ConfigError, match="level_stpe"):
+        h.TrajectorySettings().replace(level_stpe=0.5)
+    s = h.TrajectorySettings(level_step=1)  # kept as given: the stored config text says 1
+    assert s.level_step == 1 and isinstance(s.level_step, int)
+    assert s.replace(level_step=None) == s  # None = option not given
+
+
 # --------------------------------------------------------------------------- teacher and Kalman
 
 
-def test_teacher_deterministic_and_noisy(cfg):
-    a = h.demonstrations(cfg, np.random.default_rng(3))
-    b = h.demonstrations(cfg, np.random.default_rng(3))
+def test_teacher_deterministic_and_noisy(settings):
+    a = h.demonstrations(settings, np.random.default_rng(3))
+    b = h.demonstrations(settings, np.random.default_rng(3))
     np.testing.assert_array_equal(a["happy"].tags, b["happy"].tags)
     d = a["happy"]
     assert d.tags.shape == (len(d.t), 2, 3, 3)
@@ -188,16 +270,17 @@ def test_human_ik_tracks_tags(demos):
     np.testing.assert_allclose(q, d.q_truth, atol=math.radians(3.0))
 
 
-def test_null_space_keeps_away_from_limits_same_hand_path(robot, demos, cfg):
-    model, limits = robot
+def test_null_space_keeps_away_from_limits_same_hand_path(robot, demos, settings):
+    rb, limits = robot
+    model = rb.model
     d = demos["sad"]
     pos, vel = h.kalman_tags(d.t, d.tags)
     ratio = 0.282 / 0.58
     x = ratio * (pos[:, 0, 2] - pos[:, 0, 0])
     xd = ratio * (vel[:, 0, 2] - vel[:, 0, 0])
-    idx = h.arm_joint_indices(model, "left")
+    idx = h.arm_joint_indices(rb, "left")
     start = np.radians([85.0, 8.0, 80.0, -20.0])  # shoulder yaw near its +91° limit
-    runs = {k: h.retarget_arm(model, limits, "left", d.t, x, xd, start, null_gain=k)
+    runs = {k: h.retarget_arm(rb, limits, "left", d.t, x, xd, start, null_gain=k)
             for k in (0.0, 20.0)}
     dist = {k: h.limit_distance(q, limits.lower[idx], limits.upper[idx]).min(axis=1)
             for k, q in runs.items()}
@@ -217,7 +300,7 @@ def test_null_space_keeps_away_from_limits_same_hand_path(robot, demos, cfg):
     assert np.linalg.norm(ha - hb, axis=1).max() < 0.004              # ... same hand path
     assert np.median(np.linalg.norm(hb - x, axis=1)) < 0.003          # ... the scaled teacher's
     with pytest.raises(ConfigError):
-        h.retarget_arm(model, limits, "left", d.t, x, xd, start, null_gain=-1.0)
+        h.retarget_arm(rb, limits, "left", d.t, x, xd, start, null_gain=-1.0)
 
 
 # ------------------------------------------------------------------------------------- splines
@@ -243,37 +326,39 @@ def test_spline_c2_zero_end_velocity(plans):
     np.testing.assert_allclose(slow.qdd[::2], tr.qdd / 4, atol=1e-10)
 
 
-def test_durations_follow_level_law(cfg):
-    assert h.gesture_for_level(1.0, cfg) == ("sad", 8.0)
-    assert h.gesture_for_level(2.0, cfg) == ("sad", pytest.approx(6.0))
-    assert h.gesture_for_level(2.7, cfg) == ("sad", pytest.approx(4.6))
-    assert h.gesture_for_level(3.0, cfg)[0] is None
-    assert h.gesture_for_level(2.8, cfg)[0] is None and h.gesture_for_level(3.2, cfg)[0] is None
-    assert h.gesture_for_level(4.0, cfg) == ("happy", pytest.approx(6.0))
-    assert h.gesture_for_level(5.0, cfg) == ("happy", 4.0)
-    c = dict(cfg, neutral_band=[2.0, 4.0])
+def test_durations_follow_level_law(settings):
+    assert h.gesture_for_level(1.0, settings) == ("sad", 8.0)
+    assert h.gesture_for_level(2.0, settings) == ("sad", pytest.approx(6.0))
+    assert h.gesture_for_level(2.7, settings) == ("sad", pytest.approx(4.6))
+    assert h.gesture_for_level(3.0, settings)[0] is None
+    assert h.gesture_for_level(2.8, settings)[0] is None
+    assert h.gesture_for_level(3.2, settings)[0] is None
+    assert h.gesture_for_level(4.0, settings) == ("happy", pytest.approx(6.0))
+    assert h.gesture_for_level(5.0, settings) == ("happy", 4.0)
+    c = settings.replace(neutral_band=[2.0, 4.0])
     assert h.gesture_for_level(3.9, c)[0] is None and h.gesture_for_level(4.1, c)[0] == "happy"
     for bad in (0.5, 5.5, float("nan")):
         with pytest.raises(InputError):
-            h.gesture_for_level(bad, cfg)
-    np.testing.assert_allclose(h.level_grid(cfg), np.round(np.arange(1.0, 5.01, 0.1), 6))
+            h.gesture_for_level(bad, settings)
+    np.testing.assert_allclose(h.level_grid(settings), np.round(np.arange(1.0, 5.01, 0.1), 6))
 
 
 # -------------------------------------------------------------------------------- verification
 
 
 def test_torques_match_independent_checks(robot, plans):
-    model, limits = robot
+    rb, limits = robot
+    model = rb.model
     d = model.createData()
     rng = np.random.default_rng(1)
     q = rng.uniform(limits.lower, limits.upper, size=(50, model.nq))
     zero = np.zeros_like(q)
-    tau = h.inverse_dynamics(model, q, zero, zero)
+    tau = h.inverse_dynamics(rb, q, zero, zero)
     g = np.array([pin.computeGeneralizedGravity(model, d, qk).copy() for qk in q])
     np.testing.assert_allclose(tau, g, atol=1e-12)
     # by hand: forearm horizontal forward, gravity m g at its CoG 66.48 mm along it ([S] LARM4)
     col = limits.names.index("l_elbow")
-    assert h.inverse_dynamics(model, np.zeros((1, 10)), np.zeros((1, 10)), np.zeros((1, 10)))[0, col] \
+    assert h.inverse_dynamics(rb, np.zeros((1, 10)), np.zeros((1, 10)), np.zeros((1, 10)))[0, col] \
         == pytest.approx(-0.216 * 9.81 * 0.0664766, rel=1e-6)
     # whole arm horizontal: shoulder pitch carries every link's m g times its CoG's reach ([S]
     # LARM1-4; the yaw link's DH frame is at the elbow, 0.111 m out); facts: about 0.69 N m
@@ -281,44 +366,44 @@ def test_torques_match_independent_checks(robot, plans):
              0.216: 0.111 + 0.0664766}
     col = limits.names.index("l_shoulder_pitch")
     zero1 = np.zeros((1, 10))
-    tau0 = h.inverse_dynamics(model, zero1, zero1, zero1)[0]
+    tau0 = h.inverse_dynamics(rb, zero1, zero1, zero1)[0]
     assert tau0[col] == pytest.approx(-9.81 * sum(m * x for m, x in reach.items()), rel=1e-6)
     assert abs(tau0[col]) == pytest.approx(0.69, abs=0.01)
     tr = plans["happy"][0].sample(4.0, 200.0)
     ref = np.array([pin.rnea(model, d, *x).copy() for x in zip(tr.q, tr.qd, tr.qdd)])
-    np.testing.assert_allclose(h.inverse_dynamics(model, tr.q, tr.qd, tr.qdd), ref, atol=1e-12)
+    np.testing.assert_allclose(h.inverse_dynamics(rb, tr.q, tr.qd, tr.qdd), ref, atol=1e-12)
 
 
-def test_default_library_passes_with_margins(robot, plans, cfg):
-    model, limits = robot
+def test_default_library_passes_with_margins(robot, plans, settings):
+    rb, limits = robot
     p = {k: v[0] for k, v in plans.items()}
     for level in (1.0, 2.5, 3.0, 4.4, 5.0):
-        tr = h.trajectory_for_level(model, limits, p, level, cfg)
+        tr = h.trajectory_for_level(rb, limits, p, level, settings)
         assert tr.report.ok and tr.duration == tr.nominal_duration
         assert (tr.report.margins["torque_peak"] > 0).all()
         assert (tr.report.margins["position"] >= 0).all()
         assert tr.tau.shape == tr.q.shape
 
 
-def test_failure_path_and_retime(robot, plans, cfg):
-    model, limits = robot
+def test_failure_path_and_retime(robot, plans, settings):
+    rb, limits = robot
     plan = plans["happy"][0]
     one_second = plan.sample(1.0, 200.0, level=5.0)
     with pytest.raises(LimitViolation, match="velocity"):
-        h.verify_trajectory(model, limits, one_second, raise_on_violation=True)
+        h.verify_trajectory(rb, limits, one_second, raise_on_violation=True)
     tight = limits.scaled(torque_scale=0.1)  # peak 0.3 N m: below the shoulder's gravity load
-    rep = h.verify_trajectory(model, tight, plan.sample(4.0, 200.0))
+    rep = h.verify_trajectory(rb, tight, plan.sample(4.0, 200.0))
     assert not rep.ok and any("torque" in v for v in rep.violations)
     p = {k: v[0] for k, v in plans.items()}
-    fast = dict(cfg, happy_duration=[8.0, 1.0])
+    fast = settings.replace(happy_duration=[8.0, 1.0])
     with pytest.raises(LimitViolation, match="--retime"):
-        h.trajectory_for_level(model, limits, p, 5.0, fast)
-    tr = h.trajectory_for_level(model, limits, p, 5.0, fast, retime=True)
+        h.trajectory_for_level(rb, limits, p, 5.0, fast)
+    tr = h.trajectory_for_level(rb, limits, p, 5.0, fast, retime=True)
     assert tr.nominal_duration == 1.0 and 1.0 < tr.duration < 4.0 and tr.report.ok
-    faster = plan.sample(tr.duration - 2 * cfg["retime_tol_s"], 200.0)
-    assert not h.verify_trajectory(model, limits, faster).ok  # it is the fastest (within tol)
+    faster = plan.sample(tr.duration - 2 * settings.retime_tol_s, 200.0)
+    assert not h.verify_trajectory(rb, limits, faster).ok  # it is the fastest (within tol)
     with pytest.raises(LimitViolation, match="cannot fix"):  # gravity alone breaks it
-        h.fastest_duration(model, limits.scaled(torque_scale=0.05), plan, 200.0, start=4.0,
+        h.fastest_duration(rb, limits.scaled(torque_scale=0.05), plan, 200.0, start=4.0,
                            max_duration=16.0)
 
 
@@ -368,6 +453,66 @@ def _parse_ros_yaml(text):
     return names, pts
 
 
+def test_library_build_is_what_the_cli_writes(tmp_path):
+    """build_trajectory_library + write gives the CLI's artefact, array for array."""
+    settings = h.TrajectorySettings(level_step=2.0)
+    build = h.build_trajectory_library(settings=settings,
+                                       rng=stream(0, "trajectory.demonstrations"))
+    assert [t.level for t in build.trajectories] == [1.0, 3.0, 5.0]
+    assert [t.kind for t in build.trajectories] == ["sad", "rest", "happy"]
+    assert build.summary().startswith("3 levels, all within limits; tightest peak torque")
+    lib_path = build.write(tmp_path / "lib" / "trajectories.h5", seed=0)
+    out = tmp_path / "cli"
+    r = CliRunner().invoke(cli, ["--out", str(out), "--seed", "0", "trajectory", "build",
+                                 "--level-step", "2.0", "--no-plots"])
+    assert r.exit_code == 0, r.output
+    assert r.output.strip() == f"wrote {out / 'trajectories.h5'}: {build.summary()}"
+    assert artefact_differences(lib_path, out / "trajectories.h5") == []
+    art = read_artefact(lib_path, ARTEFACTS["trajectories"])
+    np.testing.assert_array_equal(art["traj/5.000/tau"], build.trajectories[-1].tau)
+    assert h.library_is_current(lib_path, settings=settings, seed=0, plots=False)
+    assert not h.library_is_current(lib_path, settings=settings, seed=1, plots=False)
+    assert not h.library_is_current(lib_path, settings=settings.replace(rate_hz=100.0), seed=0,
+                                    plots=False)
+    assert not h.library_is_current(lib_path, settings=settings, seed=0)  # no figures yet
+    drawn = build.plot(lib_path.parent / "plots")
+    assert {p.name for p in drawn} >= set(h.PLOT_FILES)
+    assert h.library_is_current(lib_path, settings=settings, seed=0)
+    # the stored settings come back as settings; a library's robot is its own workspace
+    lib = h.load_library(lib_path)
+    assert lib.settings == settings
+    assert h.library_robot(lib).urdf == build.robot.urdf
+    ex = h.export_trajectory(lib, level=4.9, fmt="csv")
+    assert ex.file_name == "trajectory_L5.00.csv" and ex.trajectory.kind == "happy"
+    np.testing.assert_array_equal(ex.trajectory.q, build.trajectories[-1].q)
+    with pytest.raises(ConfigError, match=".csv file name"):
+        ex.write(tmp_path / "L5.yaml")
+
+
+def test_library_build_takes_given_demonstrations_and_checks_the_robot(demos):
+    settings = h.TrajectorySettings(level_step=4.0)
+    given = h.build_trajectory_library(settings=settings, rng=None, demos=demos)
+    drawn = h.build_trajectory_library(settings=settings,
+                                       rng=stream(0, "trajectory.demonstrations"))
+    for kind in ("happy", "sad"):  # the module's demos fixture is the CLI's stream
+        np.testing.assert_array_equal(given.plans[kind].q, drawn.plans[kind].q)
+    with pytest.raises(ConfigError, match="demonstrations"):
+        h.build_trajectory_library(settings=settings, rng=None, demos={"happy": demos["happy"]})
+    with pytest.raises(ConfigError, match="not the one the settings name"):
+        h.build_trajectory_library(settings=settings.replace(armature=0.01), rng=None,
+                                   robot=h.load_robot(), demos=demos)
+
+
+def test_export_checks_level_and_format_before_reading(tmp_path):
+    missing = tmp_path / "none.h5"
+    with pytest.raises(ConfigError, match="--level"):
+        h.export_trajectory(missing, level=7.0)
+    with pytest.raises(ConfigError, match="--format"):
+        h.export_trajectory(missing, level=3.0, fmt="pdf")
+    with pytest.raises(ArtefactError, match="emoreact trajectory build"):
+        h.export_trajectory(missing, level=3.0)
+
+
 def test_cli_build_export(tmp_path, demos):
     out = tmp_path / "o"
     csv_path = h.write_tags_csv(tmp_path / "happy.csv", demos["happy"].t, demos["happy"].tags)
@@ -404,8 +549,8 @@ def test_cli_build_export(tmp_path, demos):
     r = run("--level", "1.3", "--format", "ros", "--exact")
     assert r.exit_code == 0, r.output
     names, pts = _parse_ros_yaml((out / "trajectory_L1.30.yaml").read_text())
-    assert names == lib.joint_names and len(pts) == int(round(h.gesture_for_level(1.3, lib.cfg)[1]
-                                                             * 200)) + 1
+    law = h.gesture_for_level(1.3, lib.settings)[1]
+    assert names == lib.joint_names and len(pts) == int(round(law * 200)) + 1
     assert all(len(p["accelerations"]) == 10 for p in pts) and pts[1]["nsecs"] == 5_000_000
     # up to date: second build is skipped
     r = CliRunner().invoke(cli, ["--out", str(out), "trajectory", "build", "--level-step", "1.0",
@@ -416,7 +561,7 @@ def test_cli_build_export(tmp_path, demos):
 def test_cli_one_line_errors(tmp_path):
     out = tmp_path / "o"
     cases = [
-        (["trajectory", "export", "--level", "3"], "no such artefact"),
+        (["trajectory", "export", "--level", "3"], "make it with `emoreact trajectory build`"),
         (["trajectory", "export", "--level", "7"], "--level"),
         (["trajectory", "build", "--happy-csv", str(tmp_path / "x.csv")], "does not exist"),
         (["trajectory", "build", "--level-step", "2", "--torque-scale", "0.1", "--no-plots"],

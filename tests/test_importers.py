@@ -8,10 +8,17 @@ import numpy as np
 import pytest
 
 from emoreact.pipeline.dataset import EXPRESSIONS, read_dataset, write_dataset
-from emoreact.pipeline.errors import InputError
-from emoreact.pipeline.importers import import_dataset, read_asf, read_pts
+from emoreact.pipeline.errors import ConfigError, InputError
+from emoreact.pipeline.faces import PrepareSettings
+from emoreact.pipeline.importers import import_dataset, import_provenance, read_asf, read_pts
+from emoreact.pipeline.registry import ARTEFACTS
 
 SHARED_FACES = Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"
+
+
+def _import(kind, folder, rng, **settings):
+    """``import_dataset`` with the default ``[prepare]`` settings changed by ``settings``."""
+    return import_dataset(kind=kind, folder=folder, settings=PrepareSettings(**settings), rng=rng)
 
 
 def _write_pts(path, pts):
@@ -46,7 +53,7 @@ def _pts_folder(tmp_path, k=6, n=68):
 
 def test_pts_import_crops_resizes_and_moves_landmarks(tmp_path):
     folder, _ = _pts_folder(tmp_path)
-    ds = import_dataset("pts", folder, np.random.default_rng(0), size=64)
+    ds = _import("pts", folder, np.random.default_rng(0), image_size=64)
     assert ds.n == 6 and ds.images.shape == (6, 64, 64) and ds.landmarks.shape == (6, 68, 2)
     assert ds.markup == "ibug68" and ds.has_landmarks.all() and np.isnan(ds.level).all()
     for img, pts in zip(ds.images, ds.landmarks):
@@ -67,24 +74,24 @@ def test_pts_errors_name_the_file(tmp_path):
     bad = folder / "photo0_face0.pts"
     bad.write_text("version: 1\nn_points: 68\n{\n1 2\n}\n")
     with pytest.raises(InputError, match=r"photo0_face0.pts: header says 68 points, file has 1"):
-        import_dataset("pts", folder, rng)
+        _import("pts", folder, rng)
     bad.write_text("garbage")
     with pytest.raises(InputError, match="photo0_face0.pts: malformed"):
-        import_dataset("pts", folder, rng)
+        _import("pts", folder, rng)
     _write_pts(bad, truth["photo0_face0"][:58])
     with pytest.raises(InputError, match="58 points, but earlier files have 68|68 points, but earlier files have 58"):
-        import_dataset("pts", folder, rng)
+        _import("pts", folder, rng)
     _write_pts(bad, truth["photo0_face0"])
     (folder / "photo1_face0.png").write_bytes(b"not a png")
     with pytest.raises(InputError, match="photo1_face0.png: unreadable image"):
-        import_dataset("pts", folder, rng)
+        _import("pts", folder, rng)
     with pytest.raises(InputError, match="no such folder"):
-        import_dataset("pts", tmp_path / "missing", rng)
+        _import("pts", tmp_path / "missing", rng)
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputError, match="no images with a .pts file"):
-        import_dataset("pts", tmp_path / "empty", rng)
+        _import("pts", tmp_path / "empty", rng)
     with pytest.raises(InputError, match="unknown data set kind"):
-        import_dataset("xyz", folder, rng)
+        _import("xyz", folder, rng)
 
 
 def test_read_pts_is_zero_based(tmp_path):
@@ -106,7 +113,7 @@ def _cmu_folder(tmp_path, size=(120, 128), suffix=""):
 
 
 def test_cmu_import_maps_expressions_to_levels_and_classes(tmp_path):
-    ds = import_dataset("cmu", _cmu_folder(tmp_path), np.random.default_rng(0))
+    ds = _import("cmu", _cmu_folder(tmp_path), np.random.default_rng(0))
     assert ds.n == 24 and ds.images.shape == (24, 120, 128)
     assert ds.markup == "none" and not ds.has_landmarks.any() and ds.n_points == 0
     names = [EXPRESSIONS[c] for c in ds.label]
@@ -123,14 +130,14 @@ def test_cmu_wrong_size_and_bad_names_are_errors(tmp_path):
     odd = next(folder.rglob("*.pgm"))
     cv2.imwrite(str(odd), np.zeros((60, 64), np.uint8))
     with pytest.raises(InputError, match=rf"{odd.name}: image is 64×60, expected 128×120"):
-        import_dataset("cmu", folder, np.random.default_rng(0))
+        _import("cmu", folder, np.random.default_rng(0))
     (folder / "an2i" / "readme.pgm").write_bytes(b"P5")
     with pytest.raises(InputError, match="readme.pgm: not a CMU face file name"):
-        import_dataset("cmu", folder, np.random.default_rng(0))
+        _import("cmu", folder, np.random.default_rng(0))
 
 
 def test_cmu_quarter_scale(tmp_path):
-    ds = import_dataset("cmu", _cmu_folder(tmp_path, (30, 32), "_4"), np.random.default_rng(0))
+    ds = _import("cmu", _cmu_folder(tmp_path, (30, 32), "_4"), np.random.default_rng(0))
     assert ds.images.shape[1:] == (30, 32)
 
 
@@ -150,7 +157,7 @@ def _imm_folder(tmp_path):
 
 
 def test_imm_import(tmp_path):
-    ds = import_dataset("imm", _imm_folder(tmp_path), np.random.default_rng(0), size=96)
+    ds = _import("imm", _imm_folder(tmp_path), np.random.default_rng(0), image_size=96)
     assert ds.n == 4 and ds.landmarks.shape == (4, 58, 2) and ds.markup == "imm58"
     assert len(np.unique(ds.subject)) == 2
     assert [EXPRESSIONS[c] for c in ds.label] == ["neutral", "happy"] * 2
@@ -158,12 +165,12 @@ def test_imm_import(tmp_path):
     assert pts.shape == (58, 2) and name == "01-1m.jpg"
     (tmp_path / "imm" / "02-2m.asf").write_text("# broken\n58\n0 0 0.1\n")
     with pytest.raises(InputError, match="02-2m.asf: malformed .asf"):
-        import_dataset("imm", tmp_path / "imm", np.random.default_rng(0))
+        _import("imm", tmp_path / "imm", np.random.default_rng(0))
 
 
 def test_dataset_round_trip_and_subject_disjoint_split(tmp_path):
     folder, _ = _pts_folder(tmp_path)
-    ds = import_dataset("pts", folder, np.random.default_rng(3), size=48)
+    ds = _import("pts", folder, np.random.default_rng(3), image_size=48)
     back = read_dataset(write_dataset(tmp_path / "d.h5", ds, config={"prepare": {}}, seed=3))
     for name in ("images", "landmarks", "subject", "split", "names"):
         np.testing.assert_array_equal(getattr(back, name), getattr(ds, name))
@@ -172,7 +179,7 @@ def test_dataset_round_trip_and_subject_disjoint_split(tmp_path):
 
 @pytest.mark.skipif(not SHARED_FACES.is_dir(), reason="../shared/faces/images is not present")
 def test_imports_the_140_real_faces():
-    ds = import_dataset("pts", SHARED_FACES, np.random.default_rng(0))
+    ds = _import("pts", SHARED_FACES, np.random.default_rng(0))
     assert ds.n == 140 and ds.landmarks.shape == (140, 68, 2)
     inside = (ds.landmarks >= 0) & (ds.landmarks < 128)
     assert inside.all()
@@ -184,3 +191,27 @@ def test_imports_the_140_real_faces():
     for code in range(3):
         others = np.unique(ds.subject[ds.split != code])
         assert not np.intersect1d(np.unique(ds.subject[ds.split == code]), others).size
+
+
+def test_import_records_its_settings_source_and_files_and_refuses_what_it_cannot_do(tmp_path):
+    from emoreact.pipeline.artefacts import read_header
+
+    folder, _ = _pts_folder(tmp_path)
+    ds = import_dataset(kind="pts", folder=folder, settings=PrepareSettings(split=[1.0, 0.0, 0.0]),
+                        rng=np.random.default_rng(0))
+    assert (ds.split == 0).all()  # [prepare] split is honoured: every subject trains
+    prov = ds.provenance
+    assert prov.config["source"] == {"kind": "pts", "folder": str(folder), "cmu_scale": ""}
+    assert not any(k.startswith(("video_", "augment")) for k in prov.config["prepare"])
+    assert [p.name for p in prov.inputs] == sorted(p.name for p in folder.iterdir())
+    assert prov == import_provenance(kind="pts", folder=folder,
+                                     settings=PrepareSettings(split=[1.0, 0.0, 0.0]))
+    path, = ds.write(tmp_path / "o" / "dataset.h5", seed=7)
+    head = read_header(path)
+    assert head["seed"] == 7 and len(head["inputs"]) == 12 and "[source]" in head["config"]
+    assert prov.is_current(path, ARTEFACTS["dataset"], seed=7)
+    assert not prov.is_current(path, ARTEFACTS["dataset"], seed=8)
+    with pytest.raises(ConfigError, match="needs landmarked real faces"):
+        _import("cmu", _cmu_folder(tmp_path), np.random.default_rng(0), augment=1)
+    with pytest.raises(ConfigError, match="augment_rng"):
+        _import("pts", folder, np.random.default_rng(0), augment=1)

@@ -8,34 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from emoreact.pipeline.artefacts import read_artefact, read_header, write_artefact
+from emoreact.pipeline.artefacts import artefact_differences, read_artefact, read_header, write_artefact
 from emoreact.pipeline.errors import ArtefactError
 from emoreact.pipeline.models import MODEL_KINDS, resolve_model, shipped_path
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"
-#: attributes (at any depth) that legitimately differ between two builds of the same model:
-#: the time of writing, the inputs' paths and hashes (the scratch data sets carry their own
-#: creation time), the checkout's own location (``robot``: the URDF file the library was built
-#: from, for information; its config says ``urdf = ""``, the packaged one) and wall-clock
-#: measurements
-VOLATILE_ATTRS = {"created", "inputs", "robot", "build_seconds", "ms_median", "seconds",
-                  "train_seconds", "fit_seconds", "final_fit_seconds"}
-#: arrays that hold wall-clock measurements
-VOLATILE_ARRAYS = {"curve/time_s", "evaluation/fit_seconds"}
-
-
-def _stable(v):
-    if isinstance(v, dict):
-        return {k: _stable(x) for k, x in v.items() if k not in VOLATILE_ATTRS}
-    if isinstance(v, (list, tuple)):
-        return [_stable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _stable(v.tolist())
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
-
-
 def _fake_aam(path: Path, source: str) -> Path:
     write_artefact(path, "emoreact.aam", {"x": np.zeros(1)}, attrs={"meta": {"source": source}})
     return path
@@ -72,11 +49,12 @@ def test_react_in_an_empty_folder_uses_the_shipped_models(tmp_path):
     from click.testing import CliRunner
 
     from emoreact.cli.main import cli
-    from emoreact.pipeline.faces import render_video
+    from emoreact.pipeline.faces import PrepareSettings, render_video
 
     clip = tmp_path / "clip.mp4"
-    render_video(clip, {"video_width": 160, "video_height": 120,
-                        "video_schedule": "0:3, 1:4.5, 2:3"}, np.random.default_rng(0))
+    render_video(path=clip, settings=PrepareSettings(video_width=160, video_height=120,
+                                                     video_schedule="0:3, 1:4.5, 2:3"),
+                 rng=np.random.default_rng(0)).write()
     run = CliRunner().invoke(cli, ["--out", str(tmp_path / "empty"), "react", str(clip),
                                    "--no-video"], catch_exceptions=False)
     assert run.exit_code == 0, run.output
@@ -87,18 +65,10 @@ def test_react_in_an_empty_folder_uses_the_shipped_models(tmp_path):
 
 
 def _compare(a: Path, b: Path) -> None:
-    ra, rb = read_artefact(a, None, None), read_artefact(b, None, None)
-    assert sorted(ra.arrays) == sorted(rb.arrays), a.name
-    for name in set(ra.arrays) - VOLATILE_ARRAYS:
-        x, y = np.asarray(ra[name]), np.asarray(rb[name])
-        assert x.dtype == y.dtype and x.shape == y.shape, (a.name, name)
-        assert x.tobytes() == y.tobytes(), f"{a.name}: {name} differs from the shipped file"
-    ha, hb = read_header(a), read_header(b)
-    for key in set(ha) | set(hb):
-        if key in VOLATILE_ATTRS:
-            continue
-        va, vb = _stable(ha.get(key)), _stable(hb.get(key))
-        assert va == vb, f"{a.name}: attribute {key} differs from the shipped file"
+    """Every array bit for bit and every attribute, apart from the volatile fields named in one
+    place (:data:`emoreact.pipeline.artefacts.VOLATILE_ATTRS` / ``VOLATILE_ARRAYS``: the time of
+    writing, the inputs' paths and hashes, the checkout's location, wall-clock measurements)."""
+    assert artefact_differences(a, b) == [], f"{a.name} differs from the shipped file"
 
 
 @pytest.mark.slow

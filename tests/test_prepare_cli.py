@@ -1,4 +1,5 @@
-"""`emoreact prepare`: synthetic data set, resume, video, pts import, one-line errors."""
+"""`emoreact prepare`: synthetic data set, resume, video, pts import, one-line errors; the
+library calls behind it and their settings."""
 
 import subprocess
 import sys
@@ -6,11 +7,17 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from emoreact.cli.main import cli
-from emoreact.pipeline.artefacts import read_artefact, read_header
+from emoreact.pipeline.artefacts import artefact_differences, read_artefact, read_header
+from emoreact.pipeline.config import load_config
 from emoreact.pipeline.dataset import read_dataset
+from emoreact.pipeline.errors import ConfigError
+from emoreact.pipeline.faces import PrepareSettings, render_dataset, render_video
+from emoreact.pipeline.registry import ARTEFACTS
+from emoreact.pipeline.streams import stream
 
 EMOREACT = Path(sys.executable).with_name("emoreact")
 
@@ -93,7 +100,7 @@ def test_prepare_video_decodes_with_truth(tmp_path):
     while cap.read()[0]:
         n += 1
     cap.release()
-    truth = read_artefact(out.with_suffix(".h5"), "emoreact.video_truth")
+    truth = read_artefact(out.with_suffix(".h5"), ARTEFACTS["video_truth"])
     assert n == 7 == len(truth["level"])
     np.testing.assert_allclose(truth["level"][[0, 3, 6]], [3, 1, 5], atol=1e-5)
 
@@ -108,3 +115,73 @@ def test_prepare_as_a_subprocess(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 1 and res.stderr.startswith("emoreact: error:")
     assert "Traceback" not in res.stderr
+
+
+# ---------------------------------------------------------------------------------- library
+
+
+def test_the_library_calls_make_what_the_cli_makes(tmp_path):
+    """Same settings and named streams: the same arrays, stored config and seed."""
+    cli_out, lib_out = tmp_path / "cli", tmp_path / "lib"
+    res = _run("--out", cli_out, "--seed", 4, "prepare", "--subjects", 2, "--per-subject", 3,
+               "--size", 64)
+    assert res.exit_code == 0, res.output
+    settings = PrepareSettings(subjects=2, images_per_subject=3, image_size=64)
+    ds = render_dataset(settings=settings, rng=stream(4, "prepare.faces"))
+    written = ds.write(lib_out / "dataset.h5", seed=4, sheet=settings.contact_sheet)
+    assert [p.name for p in written] == ["dataset.h5", "dataset_contact_sheet.png"]
+    assert artefact_differences(cli_out / "dataset.h5", written[0]) == []
+    np.testing.assert_array_equal(read_dataset(cli_out / "dataset.h5").images, ds.images)
+    assert (cli_out / "dataset_contact_sheet.png").read_bytes() == written[1].read_bytes()
+    assert ds.summary() in res.output
+    # the video: same mp4 bytes, same truth
+    video = ["--schedule", "0:3, 0.4:5", "--fps", 5, "--width", 96, "--height", 80]
+    res = _run("--out", cli_out, "--seed", 4, "prepare", "video", cli_out / "v.mp4", *video)
+    assert res.exit_code == 0, res.output
+    settings = PrepareSettings(video_schedule="0:3, 0.4:5", video_fps=5.0, video_width=96,
+                               video_height=80)
+    clip = render_video(path=lib_out / "v.mp4", settings=settings, rng=stream(4, "prepare.video"))
+    clip.write(seed=4)
+    assert (cli_out / "v.mp4").read_bytes() == (lib_out / "v.mp4").read_bytes()
+    assert artefact_differences(cli_out / "v.h5", lib_out / "v.h5") == []
+
+
+def test_prepare_settings_defaults_are_the_config_file():
+    assert PrepareSettings().as_config() == load_config()["prepare"]
+    assert PrepareSettings.from_config(load_config()["prepare"]) == PrepareSettings()
+    # kept as given: an int fps stays an int (the stored config text must not change)
+    assert PrepareSettings(video_fps=25).as_config()["video_fps"] == 25
+    keys = PrepareSettings().dataset_section()
+    assert "subjects" in keys and not any(k.startswith(("video_", "augment")) for k in keys)
+    assert "augment_levels" in PrepareSettings(augment=2).dataset_section()
+    video = PrepareSettings().video_section()
+    assert "video_fps" in video and "clutter" in video and "augment" not in video
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"subjects": 0}, "--subjects"),
+    ({"images_per_subject": 2.5}, "integer"),
+    ({"image_size": 8}, "image_size"),
+    ({"split": [0.7, 0.2, 0.2]}, "summing to 1"),
+    ({"split": [0.5, 0.5]}, "split"),
+    ({"split": [1.2, -0.2, 0.0]}, "split"),
+    ({"color": 1}, "true or false"),
+    ({"other_fraction": 1.5}, "other_fraction"),
+    ({"max_pose_deg": 60.0}, "max_pose_deg"),
+    ({"speech_max": 0.5}, "speech_max"),
+    ({"contact_sheet": -1}, "contact_sheet"),
+    ({"video_width": 99}, "even"),
+    ({"video_height": 32}, "video_height"),
+    ({"video_fps": 0.0}, "fps"),
+    ({"video_schedule": "1:3, 2:4"}, "start at 0"),
+])
+def test_bad_prepare_settings_are_refused_by_the_settings(bad, words):
+    with pytest.raises(ConfigError, match=words):
+        PrepareSettings(**bad)
+    with pytest.raises(ConfigError, match=words):
+        PrepareSettings().replace(**bad)
+
+
+def test_an_unknown_prepare_key_is_an_error():
+    with pytest.raises(ConfigError, match="unknown config key.*'nope'"):
+        PrepareSettings.from_config({"nope": 1})

@@ -20,6 +20,7 @@ from emoreact.pipeline.react import (
     plot_level,
     probe_video,
     schedule_reactions,
+    ReactSettings,
     smooth_level,
     stick_figure,
     write_frames_csv,
@@ -46,7 +47,7 @@ def test_smoothing_suppresses_one_frame_outlier(kind):
     rng = np.random.default_rng(1)
     raw = 3.0 + rng.normal(0, 0.05, 200)
     raw[120] = 5.0  # one badly fitted frame, two levels off
-    out = smooth_level(raw, FPS, {"smoothing": kind})
+    out = smooth_level(raw, FPS, ReactSettings(smoothing=kind))
     assert abs(out[120] - 3.0) < 0.35, out[118:124]
     assert np.nanmax(np.abs(out[100:] - 3.0)) < 0.35
     # ... and the outlier alone never leaves the neutral band, so no gesture starts
@@ -94,7 +95,7 @@ def test_nan_frames_hold_the_level():
 
 def test_smoothing_rejects_bad_options():
     with pytest.raises(ConfigError, match="smoothing must be"):
-        smooth_level(np.ones(5), FPS, {"smoothing": "median"})
+        smooth_level(np.ones(5), FPS, ReactSettings(smoothing="median"))
     with pytest.raises(ConfigError):
         exponential_level(np.ones(5), FPS, tau=0)
     with pytest.raises(InputError):
@@ -432,21 +433,48 @@ def test_cli_react_end_to_end(tiny_models):
     assert code == 0 and "up to date" in out
 
 
+def test_react_video_from_python_is_the_cli_run(tiny_models, tmp_path):
+    """The library call the CLI wraps: the same models, settings and seed give the same
+    reaction.h5, bit for bit (paths and timings excepted), and the summary line says so."""
+    from emoreact.pipeline.artefacts import artefact_differences
+    from emoreact.pipeline.react import ReactionModels, Reaction, react_video
+
+    clip = tiny_models / "clip.mp4"
+    code, _, err = _run(["--out", str(tiny_models), "react", str(clip), "--aam",
+                         str(tiny_models / "aam.h5")])
+    assert code == 0, err
+    models = ReactionModels.load(out=tiny_models, aam=tiny_models / "aam.h5")
+    assert {k: r.origin for k, r in models.files.items()} == {
+        "aam": "given", "model": "run", "trajectories": "run", "fk": "run"}
+    reaction = react_video(clip, models=models, settings=ReactSettings(), seed=0)
+    written = reaction.write(tmp_path / "py")
+    assert written == tmp_path / "py" / "reaction.h5"
+    assert artefact_differences(tiny_models / "react" / "clip" / "reaction.h5", written) == []
+    assert Reaction.is_current(tiny_models / "react" / "clip", reaction.info, models=models,
+                               settings=ReactSettings(), seed=0)
+    assert not Reaction.is_current(tiny_models / "react" / "clip", reaction.info, models=models,
+                                   settings=ReactSettings(onset_s=0.4), seed=0)
+    assert "MAE vs truth" in reaction.summary() and "aam given" in reaction.summary()
+    # the face reading does not depend on the seed (only the simulated XIN-REN face draws)
+    other = react_video(clip, models=models, settings=ReactSettings(annotate=False), seed=1)
+    np.testing.assert_array_equal(other.perception.raw_level, reaction.perception.raw_level)
+
+
 def test_schedule_with_the_libraries_law(tiny_models):
     """The scheduler driven by the HOAP-3 library's own law (gesture_for_level, §6.C)."""
     from emoreact.pipeline.hoap3 import gesture_for_level, load_library
 
     lib = load_library(tiny_models / "trajectories.h5")
-    cfg = lib.cfg
+    cfg = lib.settings
     n = int(12 * FPS)
     lv = np.r_[np.full(5, 3.0), np.full(n - 5, 1.0)]
     s = schedule_reactions(lv, np.ones(n, bool), FPS, lambda x: gesture_for_level(x, cfg))
     g = s.gestures[0]
-    assert g.kind == "sad" and g.duration == pytest.approx(float(cfg["sad_duration"][0]))
+    assert g.kind == "sad" and g.duration == pytest.approx(float(cfg.sad_duration[0]))
     lv[5:] = 5.0
     s = schedule_reactions(lv, np.ones(n, bool), FPS, lambda x: gesture_for_level(x, cfg))
     assert s.gestures[0].kind == "happy"
-    assert s.gestures[0].duration == pytest.approx(float(cfg["happy_duration"][1]))
+    assert s.gestures[0].duration == pytest.approx(float(cfg.happy_duration[1]))
 
 
 def _clip_frames_and_truth(folder):
@@ -463,7 +491,7 @@ def test_guarded_tracker_follows_and_recovers(tiny_models):
 
     aam = load_aam(tiny_models / "aam.h5")
     frames, truth = _clip_frames_and_truth(tiny_models)
-    tr = GuardedTracker(aam, {"redetect_every": 0})
+    tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
     fits = [tr.update(g) for g in frames[:40]]
     assert all(f is not None for f in fits)
     assert tr.detections < 5  # tracking, not detecting every frame
@@ -605,7 +633,7 @@ def test_out_of_range_frames_are_untrusted_and_start_no_gesture():
     assert gated.face_found.all()  # the face is there: only its reading is untrusted
     assert (gated.raw_level[60:80] > 4.9).all()  # the network's extrapolation is kept on record
     assert gated.trusted_fraction == pytest.approx(130 / 150)
-    sm = smooth_level(gated.gated_level, FPS, {"smoothing": "kalman"})
+    sm = smooth_level(gated.gated_level, FPS, ReactSettings())
     assert np.abs(sm - 3.0).max() < 0.3  # held through the untrusted stretch
     s = schedule_reactions(sm, gated.face_found, FPS, seed_law, trusted=gated.trusted)
     assert s.gestures == [] and not s.hold.any()
@@ -613,7 +641,7 @@ def test_out_of_range_frames_are_untrusted_and_start_no_gesture():
     off = _perceive_toy(feats, 0.0)
     assert off.trusted.all()
     np.testing.assert_array_equal(off.novelty, gated.novelty)
-    sm = smooth_level(off.gated_level, FPS, {"smoothing": "kalman"})
+    sm = smooth_level(off.gated_level, FPS, ReactSettings())
     s = schedule_reactions(sm, off.face_found, FPS, seed_law, trusted=off.trusted)
     assert s.gestures and s.gestures[0].kind == "happy" and 60 <= s.gestures[0].start < 80
 

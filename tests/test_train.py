@@ -7,18 +7,18 @@ Data: the documented random teacher of :mod:`emoreact.pipeline.emotion._syntheti
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from emoreact.cli.main import cli
-from emoreact.pipeline.artefacts import read_artefact, write_artefact
-from emoreact.pipeline.config import load_config
+from emoreact.pipeline.artefacts import artefact_differences, read_artefact, write_artefact
+from emoreact.pipeline.config import dumps_toml, load_config
 from emoreact.pipeline.emotion import (
     Architecture,
-    BPSettings,
-    DESettings,
+    TrainSettings,
     augment_T,
     binomial_crossover,
     evaluate,
@@ -26,26 +26,29 @@ from emoreact.pipeline.emotion import (
     load_emotion_model,
     load_features,
     loss_and_grad,
+    model_is_current,
     population_forward,
     population_loss,
     run_backprop,
     run_de,
-    save_emotion_model,
+    run_sweep,
     select_donors,
-    settings_from_config,
     splits_from_arrays,
+    sweep_is_current,
     teacher_features,
     train_emotion,
 )
 from emoreact.pipeline.emotion._sweep import build_cells, markdown_table, run_cells, summarise
 from emoreact.pipeline.errors import ArtefactError, ConfigError, InputError
+from emoreact.pipeline.registry import ARTEFACTS
+from emoreact.pipeline.streams import stream
 
 
 def _write_features(path, n=360, F=12, seed=1, **edit):
     d = teacher_features(n, F, np.random.default_rng(seed), n_subjects=15)
     names = d.pop("feature_names")
     d.update(edit)
-    write_artefact(path, "emoreact.features", d, attrs={"feature_names": names})
+    write_artefact(path, ARTEFACTS["features"], d, attrs={"feature_names": names})
     return path
 
 
@@ -55,12 +58,16 @@ def _splits(n=360, F=12, seed=1):
                               d["detected"], d["converged"], d["feature_names"])
 
 
-def _fast_cfg(**over):
-    cfg = load_config()["train"]
-    cfg.update(de_generations=150, de_population=20, de_patience=0, bp_epochs=60,
-               bp_patience=0, units=8)
-    cfg.update(over)
-    return cfg
+def _fast(**over) -> TrainSettings:
+    """Small, quick [train] settings (early stopping off)."""
+    keys = dict(de_generations=150, de_population=20, de_patience=0, bp_epochs=60,
+                bp_patience=0, units=8)
+    return TrainSettings(**{**keys, **over})
+
+
+def _train(splits, settings, seed):
+    return train_emotion(features=splits, settings=settings,
+                         rng=np.random.default_rng(seed)).model
 
 
 # ------------------------------------------------------------------------------------ network
@@ -133,8 +140,8 @@ def test_donors_are_distinct_and_np3_rule():
         if P >= 4:
             assert np.all((r3 != i) & (r1 != r3) & (r2 != r3))
             assert all(np.array_equal(a, b[0]) for a, b in zip(one, (r1, r2, r3)))
-    with pytest.raises(ConfigError, match=">= 3"):
-        DESettings(population=2)
+    with pytest.raises(ConfigError, match="de_population"):
+        TrainSettings(de_population=2)
 
 
 def test_donors_are_uniform_over_ordered_triples():
@@ -186,8 +193,8 @@ def test_de_finds_a_network_that_represents_the_target_exactly():
     w_true = np.array([0.8, -0.5, 0.3, 0.1, -0.4, 0.6, 0.7, -0.2, 0.6, -0.5, 0.1])
     X = rng.standard_normal((150, 3)).astype(np.float32)
     y = forward(arch, w_true, X, clip=False).astype(np.float32)
-    s = DESettings(population=60, generations=1500, F=0.5, CR=0.9, init=(1.0,), bound=3.0,
-                   patience=0, loss="l2")
+    s = TrainSettings(de_population=60, de_generations=1500, de_F=0.5, de_CR=0.9,
+                      de_init=(1.0,), de_bound=3.0, de_patience=0, de_loss="l2").de
     for seed in (0, 4):
         res = run_de(arch, augment_T(X), y, s, np.random.default_rng(seed))
         assert res.train_curve[-1] < 1e-8 * res.train_curve[0]
@@ -202,8 +209,8 @@ def test_de_dithering_and_bounds_and_time_budget():
     sp = _splits()
     arch = Architecture(12, (4,), "tanh")
     X1T = augment_T(sp.X["train"])
-    s = DESettings(population=10, generations=30, dither=(0.4, 0.9), bound=0.5, init=(0.3,),
-                   patience=0)
+    s = TrainSettings(de_population=10, de_generations=30, de_dither=(0.4, 0.9), de_bound=0.5,
+                      de_init=(0.3,), de_patience=0).de
     res = run_de(arch, X1T, sp.y["train"], s, np.random.default_rng(2))
     assert res.generations == 30 and res.evaluations == 310
     assert np.abs(res.population).max() <= 0.5
@@ -217,12 +224,12 @@ def test_de_dithering_and_bounds_and_time_budget():
 def test_training_is_deterministic_and_learns():
     sp = _splits()
     for method in ("de", "backprop", "hybrid"):
-        s = settings_from_config(_fast_cfg(), method)
-        a = train_emotion(sp, s, np.random.default_rng(7))
-        b = train_emotion(sp, s, np.random.default_rng(7))
+        s = _fast(method=method)
+        a = _train(sp, s, 7)
+        b = _train(sp, s, 7)
         np.testing.assert_array_equal(a.weights, b.weights)
         np.testing.assert_array_equal(a.curve["train"], b.curve["train"])
-        c = train_emotion(sp, s, np.random.default_rng(8))
+        c = _train(sp, s, 8)
         assert not np.array_equal(a.weights, c.weights)
         # Better than predicting the training mean for every held-out face.
         base = np.abs(sp.y["test"] - sp.y["train"].mean()).mean()
@@ -234,8 +241,8 @@ def test_sgd_full_batch_and_minibatch_reduce_the_loss():
     sp = _splits()
     arch = Architecture(12, (6,), "tanh")
     for batch in (0, 16):
-        s = BPSettings(optimizer="sgd", lr=0.1, momentum=0.3, batch=batch, epochs=40, patience=0,
-                       loss="l1")
+        s = TrainSettings(bp_optimizer="sgd", bp_lr=0.1, bp_momentum=0.3, bp_batch=batch,
+                          bp_epochs=40, bp_patience=0, bp_loss="l1").bp
         res = run_backprop(arch, sp.X["train"], sp.y["train"], s, np.random.default_rng(0))
         assert res.train_curve[-1] < 0.7 * res.train_curve[0]
 
@@ -256,8 +263,9 @@ def test_metrics_definitions():
 
 def test_model_round_trip_and_layout_check(tmp_path):
     sp = _splits()
-    model = train_emotion(sp, settings_from_config(_fast_cfg()), np.random.default_rng(0))
-    p = save_emotion_model(tmp_path / "model.h5", model, config={"train": _fast_cfg()}, seed=0)
+    trained = train_emotion(features=sp, settings=_fast(), rng=np.random.default_rng(0))
+    model = trained.model
+    p = trained.write(tmp_path / "model.h5", seed=0)
     loaded = load_emotion_model(p)
     X = sp.X["test"]
     np.testing.assert_array_equal(loaded.predict(X), model.predict(X))
@@ -265,8 +273,10 @@ def test_model_round_trip_and_layout_check(tmp_path):
     B = sp.baseline["test"] if loaded.baseline == "median" else None
     np.testing.assert_array_equal(loaded.predict(X, baseline=B), loaded.test["pred"])
     assert loaded.feature_names == sp.feature_names
-    art = read_artefact(p, "emoreact.model")
+    art = read_artefact(p, ARTEFACTS["model"])
     assert art["confusion3"].sum() == sp.n("test") and "curve/val" in art
+    assert art.config == dumps_toml({"train": _fast().as_config()})
+    assert art.inputs == []  # trained on arrays, not on a features.h5
     with pytest.raises(InputError, match="column 0 is 'x'"):
         loaded.predict(X, feature_names=["x"] + sp.feature_names[1:])
     with pytest.raises(InputError, match="expects"):
@@ -275,7 +285,7 @@ def test_model_round_trip_and_layout_check(tmp_path):
     Xn[1, 2] = np.nan
     out = loaded.predict(Xn)
     assert np.isnan(out[1]) and np.all(np.isfinite(out[[0, 2]]))
-    with pytest.raises(ArtefactError, match="emoreact.model"):
+    with pytest.raises(ArtefactError, match=ARTEFACTS["model"].schema):
         load_emotion_model(_write_features(tmp_path / "features.h5"))
 
 
@@ -298,10 +308,7 @@ def test_feature_rows_selection_and_bad_inputs(tmp_path):
     with pytest.raises(InputError, match="feature_names"):
         splits_from_arrays(d["features"], d["level"], d["subject"], d["split"], d["detected"],
                            d["converged"], d["feature_names"][:3])
-    with pytest.raises(ConfigError, match="threshold"):
-        train_emotion(sp, settings_from_config(_fast_cfg(activation="threshold"), "backprop"),
-                      np.random.default_rng(0))
-    with pytest.raises(ArtefactError, match="no such artefact"):
+    with pytest.raises(ArtefactError, match="emoreact fit-aam"):
         load_features(tmp_path / "missing.h5")
 
 
@@ -322,8 +329,8 @@ def test_cli_trains_and_reports_errors_in_one_line(tmp_path):
         (["train", "--population", "2"], "de_population"),
         (["train", "--layers", "5"], "layers"),
         (["train", "--method", "backprop", "--activation", "threshold"], "threshold"),
-        (["train", "--features", str(tmp_path / "nope.h5")], "no such artefact"),
-        (["train", "--features", str(tmp_path / "model.h5")], "emoreact.features"),
+        (["train", "--features", str(tmp_path / "nope.h5")], "emoreact fit-aam"),
+        (["train", "--features", str(tmp_path / "model.h5")], ARTEFACTS["features"].schema),
     ]
     for args, msg in bad_cases:
         r = _run(["--out", str(tmp_path), *args])
@@ -334,20 +341,20 @@ def test_cli_trains_and_reports_errors_in_one_line(tmp_path):
     d = teacher_features(60, 12, np.random.default_rng(0))
     d["split"][:] = 1
     names = d.pop("feature_names")
-    write_artefact(tmp_path / "empty" / "features.h5", "emoreact.features", d,
+    write_artefact(tmp_path / "empty" / "features.h5", ARTEFACTS["features"], d,
                    attrs={"feature_names": names})
     r = _run(["--out", str(tmp_path / "empty"), "train"])
     assert r.exit_code == 1 and "training split has no usable rows" in r.output
 
 
 def test_sweep_cells_and_tables():
-    cfg = _fast_cfg(table1_epochs=5)
+    cfg = _fast(table1_epochs=5)
     t1 = build_cells("table1", cfg)
     assert len(t1) == 16 and {c["settings"].method for c in t1} == {"backprop"}
     assert {len(c["settings"].hidden) for c in t1} == {1, 2, 3, 4}
     t2 = build_cells("table2", cfg)
     assert [c["key"] for c in t2][:3] == [(3, 2), (3, 20), (3, 200)] and len(t2) == 15
-    t2_long = build_cells("table2", _fast_cfg(de_generations=1000))
+    t2_long = build_cells("table2", _fast(de_generations=1000))
     assert len(t2_long) == 16 and t2_long[-1]["key"] == (20, 1000) and t2_long[-1]["paper"] is None
     sp = _splits(n=200)
     cells = [t2[0], t2[3], t1[0]]  # NP 3 and NP 10 with 2 generations, one backprop cell
@@ -385,14 +392,134 @@ def test_cli_sweeps_write_tables_and_skip_when_current(tmp_path):
 
 def test_hybrid_continues_from_the_de_winner():
     sp = _splits()
-    cfg = _fast_cfg()
-    de = train_emotion(sp, settings_from_config(cfg, "de"), np.random.default_rng(3))
-    hy = train_emotion(sp, settings_from_config(cfg, "hybrid"), np.random.default_rng(3))
+    de = _train(sp, _fast(method="de"), 3)
+    hy = _train(sp, _fast(method="hybrid"), 3)
     n_de = int((hy.curve["phase"] == 0).sum())
     np.testing.assert_array_equal(hy.curve["train"][:n_de], de.curve["train"])
     rel = sp.X["train"] - sp.baseline["train"] if de.baseline == "median" else sp.X["train"]
     std = (rel - de.x_mean) / de.x_std
     start, _ = loss_and_grad(de.arch, de.weights.astype(np.float64), std, sp.y["train"],
-                             settings_from_config(cfg).bp.loss)
+                             _fast().bp.loss)
     assert hy.curve["train"][n_de] == pytest.approx(start, rel=1e-5)
     assert hy.metrics["val"]["mae"] <= de.metrics["val"]["mae"] + 1e-9  # best-val kept
+
+
+# ---------------------------------------------------------------------------- settings, API
+
+
+def test_settings_defaults_are_the_toml_section_and_feed_both_trainers():
+    toml = load_config()["train"]
+    s = TrainSettings()
+    assert s.as_config() == toml  # same keys, values and int/float types
+    assert TrainSettings.from_config(toml) == s
+    assert s.hidden == (toml["units"],) * toml["layers"]
+    assert (s.de.population, s.de.generations, s.de.patience, s.de.dither, s.de.init) == \
+        (toml["de_population"], toml["de_generations"], toml["de_patience"], None,
+         tuple(toml["de_init"]))
+    assert (s.bp.optimizer, s.bp.lr, s.bp.epochs, s.bp.loss) == \
+        (toml["bp_optimizer"], toml["bp_lr"], toml["bp_epochs"], toml["bp_loss"])
+    assert TrainSettings(layers=2, units=[5, 3]).hidden == (5, 3)
+    assert TrainSettings(de_dither=[0.4, 0.9], time_budget=2.0).de.dither == (0.4, 0.9)
+    assert TrainSettings(time_budget=2.0).bp.time_budget == 2.0
+    # --loss sets the loss of the chosen method only (both for hybrid)
+    assert (TrainSettings(method="de").with_loss("l2").de_loss,
+            TrainSettings(method="de").with_loss("l2").bp_loss) == ("l2", toml["bp_loss"])
+    assert TrainSettings(method="backprop").with_loss("l1").de_loss == toml["de_loss"]
+    hy = TrainSettings(method="hybrid").with_loss("l2")
+    assert (hy.de_loss, hy.bp_loss) == ("l2", "l2")
+
+
+@pytest.mark.parametrize("bad,msg", [
+    ({"de_population": 2}, "de_population"),
+    ({"bp_lr": -0.01}, "bp_lr"),
+    ({"bp_lr": 0}, "bp_lr"),
+    ({"de_F": 0.0}, "de_F"),
+    ({"de_CR": 1.5}, "de_CR"),
+    ({"bp_momentum": 1.0}, "bp_momentum"),
+    ({"de_generations": 10.5}, "integer"),
+    ({"layers": 5}, "layers"),
+    ({"layers": 2, "units": [4, 4, 4]}, "units lists 3 layers"),
+    ({"units": 0}, "units"),
+    ({"method": "annealing"}, "method"),
+    ({"activation": "relu6"}, "activation"),
+    ({"method": "backprop", "activation": "threshold"}, "threshold"),
+    ({"method": "hybrid", "activation": "threshold"}, "differentiable"),
+    ({"subject_baseline": "mean"}, "subject_baseline"),
+    ({"de_dither": [0.9, 0.4]}, "de_dither"),
+    ({"de_dither": [0.4]}, "de_dither"),
+    ({"de_init": []}, "de_init"),
+    ({"de_init": [6.0], "de_bound": 5.0}, "exceeds de_bound"),
+    ({"de_loss": "huber"}, "de_loss"),
+    ({"bp_optimizer": "rmsprop"}, "bp_optimizer"),
+    ({"time_budget": -1.0}, "time_budget"),
+    ({"sweep_workers": 0}, "sweep_workers"),
+    ({"table1_loss": "l3"}, "table1_loss"),
+])
+def test_bad_settings_are_refused_by_the_settings_class(bad, msg):
+    with pytest.raises(ConfigError, match=msg):
+        TrainSettings(**bad)
+    with pytest.raises(ConfigError, match=msg):  # the same check from a config section
+        TrainSettings.from_config({**load_config()["train"], **bad})
+
+
+def test_unknown_key_is_an_error():
+    with pytest.raises(ConfigError, match="nope"):
+        TrainSettings.from_config({"nope": 1})
+    with pytest.raises(ConfigError, match="de_populaton"):
+        TrainSettings().replace(de_populaton=10)
+
+
+def _untimed(text: str) -> str:
+    return re.sub(r"\d+(\.\d+)? s\b", "T s", text)
+
+
+@pytest.mark.parametrize("method", ["de", "backprop"])
+def test_library_call_and_cli_write_the_same_model(tmp_path, method):
+    features = _write_features(tmp_path / "features.h5")
+    args = ["--seed", "3", "--out", str(tmp_path), "train", "--method", method,
+            "--generations", "40", "--population", "12", "--units", "6", "--epochs", "20"]
+    r = _run(args)
+    assert r.exit_code == 0, r.output
+    cli_model = tmp_path / ("model.h5" if method == "de" else f"model_{method}.h5")
+    settings = TrainSettings(method=method, de_generations=40, de_population=12, units=6,
+                             bp_epochs=20)
+    trained = train_emotion(features=load_features(features), settings=settings,
+                            rng=stream(3, "train"))
+    lib_model = trained.write(tmp_path / "lib" / "model.h5", seed=3)
+    # every array bit for bit, the stored config text, seed and schema
+    assert artefact_differences(cli_model, lib_model) == []
+    assert _untimed(r.output.strip()) == _untimed(f"{cli_model}: {trained.summary()}")
+    assert read_artefact(lib_model, ARTEFACTS["model"]).inputs[0]["path"] == str(features)
+    assert model_is_current(lib_model, settings=settings, features=features, seed=3)
+    assert not model_is_current(lib_model, settings=settings, features=features, seed=4)
+    assert not model_is_current(lib_model, settings=settings.replace(units=7),
+                                features=features, seed=3)
+    assert "up to date" in _run(args).output
+
+
+def test_library_sweep_equals_the_cli_sweep(tmp_path):
+    features = _write_features(tmp_path / "features.h5", n=200)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[train]\ntable1_epochs = 8\nsweep_workers = 1\n")
+    r = _run(["--config", str(cfg), "--out", str(tmp_path), "train", "--units", "4",
+              "--seeds", "2", "--sweep", "table1"])
+    assert r.exit_code == 0, r.output
+    settings = TrainSettings(units=4, table1_epochs=8, sweep_workers=1)
+    result = run_sweep(features=load_features(features), sweep="table1", settings=settings,
+                       seeds=2, rng=stream(0, "train.sweep.table1"))
+    lib = result.write(tmp_path / "lib", seed=0)
+    cli = tmp_path / "train_sweep"
+    for name in ("table1_runs.csv", "table1.csv"):
+        rows = [[line.split(",") for line in (d / name).read_text().splitlines()]
+                for d in (cli, lib)]
+        timing = {i for i, c in enumerate(rows[0][0]) if c.startswith("seconds")}
+        assert [[v for i, v in enumerate(row) if i not in timing] for row in rows[0]] == \
+            [[v for i, v in enumerate(row) if i not in timing] for row in rows[1]], name
+    assert _untimed(r.output.strip()) == _untimed(f"{cli}: {result.summary()}")
+    assert result.summary().startswith("table1.csv, table1.md, table1_runs.csv (16 cells x 2")
+    # the stamps agree: each folder is current for the other's inputs
+    for d in (cli, lib):
+        assert sweep_is_current(d, sweep="table1", settings=settings, features=features, seed=0,
+                                seeds=2)
+        assert not sweep_is_current(d, sweep="table1", settings=settings, features=features,
+                                    seed=0, seeds=3)

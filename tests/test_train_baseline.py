@@ -15,20 +15,19 @@ import numpy as np
 import pytest
 
 from emoreact.pipeline.artefacts import write_artefact
-from emoreact.pipeline.config import load_config
 from emoreact.pipeline.emotion import (
     Architecture,
     EmotionModel,
+    TrainSettings,
     feature_baseline,
     load_emotion_model,
     load_features,
-    save_emotion_model,
-    settings_from_config,
     subject_baselines,
     teacher_features,
     train_emotion,
 )
 from emoreact.pipeline.errors import ArtefactError, ConfigError, InputError
+from emoreact.pipeline.registry import ARTEFACTS
 from emoreact.pipeline.react import perceive
 from emoreact.pipeline.react._frames import Frame
 
@@ -43,17 +42,20 @@ def _features(path, shift: bool, seed=3):
         # the level does
         c = np.random.default_rng(99).normal(0.0, 2.0, size=(12, F))
         d["features"] = (d["features"] + c[d["subject"]]).astype(np.float32)
-    write_artefact(path, "emoreact.features", d, attrs={"feature_names": names})
+    write_artefact(path, ARTEFACTS["features"], d, attrs={"feature_names": names})
     return load_features(path)
 
 
-def _cfg(baseline):
-    cfg = load_config()["train"]
+def _settings(baseline):
     # backprop: its result depends smoothly on the inputs (DE's selections could flip on a
     # float32 rounding difference), so "invariant" can be asserted to a tight tolerance
-    cfg.update(method="backprop", units=6, bp_epochs=40, bp_patience=0, bp_batch=0,
-               subject_baseline=baseline)
-    return cfg
+    return TrainSettings(method="backprop", units=6, bp_epochs=40, bp_patience=0, bp_batch=0,
+                         subject_baseline=baseline)
+
+
+def _train(splits, baseline, seed):
+    return train_emotion(features=splits, settings=_settings(baseline),
+                         rng=np.random.default_rng(seed))
 
 
 @pytest.fixture(scope="module")
@@ -83,10 +85,7 @@ def test_median_baseline_makes_predictions_invariant_to_a_subject_offset(pair):
     plain, shifted = pair
     out = {}
     for rule in ("none", "median"):
-        s = settings_from_config(_cfg(rule))
-        a = train_emotion(plain, s, np.random.default_rng(5))
-        b = train_emotion(shifted, s, np.random.default_rng(5))
-        out[rule] = (a, b)
+        out[rule] = (_train(plain, rule, 5).model, _train(shifted, rule, 5).model)
     a, b = out["median"]
     assert a.baseline == b.baseline == "median"
     np.testing.assert_allclose(a.test["pred"], b.test["pred"], atol=1e-3)
@@ -106,8 +105,7 @@ def test_median_baseline_makes_predictions_invariant_to_a_subject_offset(pair):
 
 def test_round_trip_keeps_the_rule_and_refuses_misuse(pair, tmp_path):
     plain, _ = pair
-    model = train_emotion(plain, settings_from_config(_cfg("median")), np.random.default_rng(1))
-    p = save_emotion_model(tmp_path / "model.h5", model, config={"train": _cfg("median")}, seed=0)
+    p = _train(plain, "median", 1).write(tmp_path / "model.h5", seed=0)
     loaded = load_emotion_model(p)
     assert loaded.baseline == "median"
     with h5py.File(p, "r") as f:
@@ -120,11 +118,11 @@ def test_round_trip_keeps_the_rule_and_refuses_misuse(pair, tmp_path):
     bad[0, 0] = np.nan
     with pytest.raises(InputError, match="NaN"):
         loaded.predict(X, baseline=bad)
-    none = train_emotion(plain, settings_from_config(_cfg("none")), np.random.default_rng(1))
+    none = _train(plain, "none", 1).model
     with pytest.raises(InputError, match="without a subject baseline"):
         none.predict(X, baseline=B)
     with pytest.raises(ConfigError, match="subject_baseline"):
-        settings_from_config(_cfg("mean"))
+        _settings("mean")
     with h5py.File(p, "a") as f:
         f.attrs["subject_baseline"] = "mode"
     with pytest.raises(ArtefactError, match="subject_baseline"):

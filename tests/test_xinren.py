@@ -2,32 +2,99 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from emoreact.cli.main import cli
-from emoreact.pipeline.artefacts import read_artefact, write_artefact
-from emoreact.pipeline.errors import ConfigError, InputError
+from emoreact.pipeline.artefacts import VOLATILE_ARRAYS, read_artefact, write_artefact
+from emoreact.pipeline.config import load_config
+from emoreact.pipeline.errors import ArtefactError, ConfigError, InputError
+from emoreact.pipeline.registry import ARTEFACTS
+from emoreact.pipeline.streams import stream
 from emoreact.pipeline.xinren import (FK_KINDS, NOSE_TIP, FaceRobotSimulator, FKModel,
-                                      SimulatorParams, align_to, collect_samples, fit_fk,
-                                      ik_config, imitate, load_fk, neutral_shape,
-                                      predictor_weights, retarget_68_to_48, similarity_metrics,
-                                      solve_ik)
+                                      FKModelSet, SimulatorSettings, XinrenSamples,
+                                      XinrenSettings, align_to, collect_samples,
+                                      evaluate_imitation, fit_fk, fit_fk_model, fitted_settings,
+                                      imitate, load_fk, neutral_shape, predictor_weights,
+                                      retarget_68_to_48, similarity_metrics, solve_ik)
 from emoreact.pipeline.xinren._ik import ik_objective
 
 
 @pytest.fixture(scope="module")
 def samples():
-    return collect_samples(SimulatorParams.from_config(), np.random.default_rng(3), 3000)
+    return collect_samples(settings=XinrenSettings(samples=3000), rng=np.random.default_rng(3))
 
 
 @pytest.fixture(scope="module")
 def models(samples):
     s = samples
-    cfg = {"bp_hidden": 12, "bp_components": 10, "bp_max_iter": 60}
-    return {k: fit_fk(k, s["servo"], s["shape"], s["s0"], s["c0"], rng=np.random.default_rng(1),
-                      cfg=cfg) for k in FK_KINDS}
+    st = XinrenSettings(bp_hidden=12, bp_components=10, bp_max_iter=60)
+    return {k: fit_fk_model(k, s.servo, s.shape, s.s0, s.c0, rng=np.random.default_rng(1),
+                            settings=st) for k in FK_KINDS}
+
+
+# ------------------------------------------------------------------------------------ settings
+
+
+def test_settings_defaults_are_default_toml():
+    toml = load_config()["xinren"]
+    assert XinrenSettings().as_config() == toml
+    assert SimulatorSettings().as_config() == toml["simulator"]
+    # int stays int and float stays float: the stored config text must not change
+    got = XinrenSettings().as_config()
+    assert {k: type(v) for k, v in got.items()} == {k: type(v) for k, v in toml.items()}
+    assert XinrenSettings.from_config(toml) == XinrenSettings()
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"g": 1.5}, "g must lie in [0, 1]"),
+    ({"samples": 0}, "--samples"),
+    ({"samples": 10.5}, "integer"),
+    ({"partitions": 1}, "partitions"),
+    ({"n_train": 100}, "n_train"),
+    ({"window": 2, "poly_degree": 3}, "window d >= poly_degree P + 1"),
+    ({"solver": "magic"}, "solver must be one of gn, lbfgsb, penalty"),
+    ({"gamma": 0.0}, "gamma"),
+    ({"bp_components": 97}, "bp_components"),
+    ({"g_sweep": [0.0, 1.2]}, "g_sweep"),
+    ({"g_sweep": []}, "g_sweep"),
+    ({"b_s": 0.0}, "b_s"),
+    ({"imitate_fps": -1.0}, "imitate_fps"),
+    ({"simulator": {"head_ar": 1.0}}, "head_ar"),
+    ({"simulator": {"rest": [0, 30, 170, 128, 128, 20, 60]}}, "strictly in (0, 255)"),
+    ({"simulator": {"kappa": [1.0] * 6}}, "expected 7 finite numbers"),
+])
+def test_out_of_range_settings_are_refused(changes, words):
+    with pytest.raises(ConfigError) as err:
+        XinrenSettings(**changes)
+    assert words in str(err.value)
+    with pytest.raises(ConfigError):  # the same check for a config dict and for replace()
+        XinrenSettings.from_config(changes)
+    with pytest.raises(ConfigError):
+        XinrenSettings().replace(**changes)
+
+
+def test_unknown_keys_are_refused():
+    with pytest.raises(ConfigError, match="unknown config key.*'nope'.*xinren"):
+        XinrenSettings.from_config({"nope": 1})
+    with pytest.raises(ConfigError, match=r"'nope'.*\[xinren.simulator\]"):
+        XinrenSettings.from_config({"simulator": {"nope": 1}})
+
+
+def test_simulator_record_round_trips_as_floats():
+    sim = SimulatorSettings(rest=(100, 30, 170, 128, 128, 20, 60), coupling=2)
+    rec = sim.record()
+    assert rec["rest"][0] == 100.0 and isinstance(rec["rest"][0], float)
+    assert isinstance(rec["coupling"], float)
+    back = SimulatorSettings.from_config(rec)
+    # the simulator behaves the same whether C0 was given as ints or as the stored floats
+    a = FaceRobotSimulator(sim, np.random.default_rng(0)).run(np.full((3, 7), 200.0), 0.1)
+    b = FaceRobotSimulator(back, np.random.default_rng(0)).run(np.full((3, 7), 200.0), 0.1)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
 
 
 def _energy_world(rng, k=2000):
@@ -44,12 +111,12 @@ def _energy_world(rng, k=2000):
 
 def test_energy_fit_recovers_A_in_an_exact_energy_world():
     a, c, s, s0, c0 = _energy_world(np.random.default_rng(0))
-    fk = fit_fk("energy", c, s, s0, c0)
+    fk = fit_fk_model("energy", c, s, s0, c0)
     np.testing.assert_allclose(fk.params["A"], a, atol=1e-6 * np.abs(a).max())
     np.testing.assert_allclose(fk.A_paper, a / 255.0**2, rtol=1e-6, atol=1e-12)
     np.testing.assert_allclose(fk.predict(c[:50]), s[:50], atol=1e-3)
     # the linear comparator cannot represent this world exactly
-    lin = fit_fk("linear", c, s, s0, c0)
+    lin = fit_fk_model("linear", c, s, s0, c0)
     assert np.abs(lin.predict(c[:200]) - s[:200]).max() > 0.1
 
 
@@ -73,8 +140,8 @@ def test_fk_jacobian_matches_finite_differences(models, kind):
 
 def test_ik_gradient_matches_finite_differences(models, samples):
     fk = models["energy"]
-    target = samples["shape"][7].reshape(-1)
-    phi = samples["servo"][8]
+    target = samples.shape[7].reshape(-1).astype(float)
+    phi = samples.servo[8].astype(float)
     for g in (0.0, 0.6, 1.0):
         c = np.array([100.0, 60.0, 150.0, 140.0, 90.0, 70.0, 120.0])
         _, grad = ik_objective(fk, c, target, phi, g, 1.0, 5.0)
@@ -87,9 +154,9 @@ def test_ik_gradient_matches_finite_differences(models, samples):
 
 def test_fk_models_fit_the_simulator_better_than_doing_nothing(models, samples):
     s = samples
-    rest_err = np.linalg.norm(s["shape"][-300:] - s["s0"], axis=-1).mean()
+    rest_err = np.linalg.norm(s.shape[-300:] - s.s0, axis=-1).mean()
     for kind, fk in models.items():
-        err = np.linalg.norm(fk.predict(s["servo"][-300:]) - s["shape"][-300:], axis=-1).mean()
+        err = np.linalg.norm(fk.predict(s.servo[-300:]) - s.shape[-300:], axis=-1).mean()
         assert err < 0.6 * rest_err, kind
         assert err > 0.3  # about a pixel of tracking noise cannot be fitted away
 
@@ -99,8 +166,7 @@ def test_ik_recovers_servos_from_noise_free_fk_shapes(models):
     c_true = np.array([150.0, 120.0, 140.0, 100.0, 150.0, 90.0, 160.0])
     target = fk.predict(c_true)
     for solver in ("gn", "lbfgsb"):
-        cfg = ik_config({"solver": solver})
-        c, _ = solve_ik(fk, target, None, 1.0, fk.c0, cfg)
+        c, _ = solve_ik(fk, target, None, 1.0, fk.c0, XinrenSettings(solver=solver))
         np.testing.assert_allclose(c, c_true, atol=1.0)
 
 
@@ -110,8 +176,7 @@ def test_servos_stay_in_range_for_unreachable_targets(models, solver):
     s0 = fk.s0
     t = np.arange(14)[:, None, None]
     targets = s0[None] + np.where(np.arange(48)[None, :, None] % 2, 60.0, -60.0) * np.sin(t / 3.0)
-    cfg = {"solver": solver, "window": 4, "max_inner": 300}
-    out = imitate(fk, targets, cfg)
+    out = imitate(fk, targets, XinrenSettings(solver=solver, window=4, max_inner=300))
     assert out.shape == (14, 7)
     assert np.all(out >= 0.0) and np.all(out <= 255.0)
     assert np.any(out == 0.0) or np.any(out == 255.0)  # the bounds are actually reached
@@ -122,8 +187,8 @@ def test_penalty_and_default_solver_agree_on_a_feasible_frame(models):
     c_true = np.array([150.0, 110.0, 150.0, 120.0, 140.0, 80.0, 140.0])
     target = fk.predict(c_true)
     phi = c_true + 3.0
-    a, _ = solve_ik(fk, target, phi, 0.6, phi, ik_config({"solver": "gn"}))
-    b, _ = solve_ik(fk, target, phi, 0.6, phi, ik_config({"solver": "penalty"}))
+    a, _ = solve_ik(fk, target, phi, 0.6, phi, XinrenSettings(solver="gn"))
+    b, _ = solve_ik(fk, target, phi, 0.6, phi, XinrenSettings(solver="penalty"))
     assert np.abs(a - b).max() < 1.5
     assert np.abs(a - c_true).max() < 4.0
 
@@ -150,8 +215,7 @@ def test_alignment_removes_similarity_motion_and_fixes_the_nose():
 
 
 def test_simulator_is_nonlinear_coupled_and_hysteretic():
-    p = SimulatorParams.from_config({"noise_px": 0.0, "head_rot_deg": 0.0, "head_scale": 0.0,
-                                     "head_shift_px": 0.0})
+    p = SimulatorSettings(noise_px=0.0, head_rot_deg=0.0, head_scale=0.0, head_shift_px=0.0)
     sim = FaceRobotSimulator(p, np.random.default_rng(0))
     rest = sim.rest
     np.testing.assert_allclose(sim.geometry(rest), neutral_shape(), atol=1e-4)
@@ -176,16 +240,20 @@ def test_simulator_is_nonlinear_coupled_and_hysteretic():
 
 
 def test_collection_and_imitation_are_deterministic(models):
-    p = SimulatorParams.from_config()
-    a = collect_samples(p, np.random.default_rng(11), 200)
-    b = collect_samples(p, np.random.default_rng(11), 200)
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k])
-    c = collect_samples(p, np.random.default_rng(12), 200)
-    assert not np.array_equal(a["shape"], c["shape"])
+    st = XinrenSettings(samples=200)
+    a = collect_samples(settings=st, rng=np.random.default_rng(11))
+    b = collect_samples(settings=st, rng=np.random.default_rng(11))
+    for k in ("servo", "shape", "s0", "c0", "effective", "raw", "true"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    assert a.servo.shape == (200, 7) and a.shape.shape == (200, 48, 2)
+    c = collect_samples(settings=st, rng=np.random.default_rng(12))
+    assert not np.array_equal(a.shape, c.shape)
     fk = models["energy"]
-    tg = a["shape"][:15]
-    np.testing.assert_array_equal(imitate(fk, tg, {}), imitate(fk, tg, {}))
+    tg = a.shape[:15]
+    np.testing.assert_array_equal(imitate(fk, tg), imitate(fk, tg))
+    # the settings matter: g = 0 follows the predictor, g = 1 the shapes alone
+    assert not np.array_equal(imitate(fk, tg, XinrenSettings(g=0.0, window=4)),
+                              imitate(fk, tg, XinrenSettings(g=1.0, window=4)))
 
 
 def test_indicators_are_one_for_identical_and_fall_with_divergence():
@@ -234,20 +302,16 @@ def test_retarget_maps_neutral_to_s0_and_scales_displacements():
         retarget_68_to_48(np.full((2, 68, 2), np.nan), neutral)
 
 
-def test_bad_ik_options_and_targets_are_rejected(models):
+def test_bad_ik_settings_and_targets_are_rejected(models):
     fk = models["energy"]
     with pytest.raises(ConfigError):
-        ik_config({"g": 1.5})
-    with pytest.raises(ConfigError):
-        ik_config({"window": 2, "poly_degree": 3})
-    with pytest.raises(ConfigError):
-        ik_config({"solver": "magic"})
+        imitate(fk, np.zeros((5, 48, 2)), {"g": 0.5})  # a dict is not settings
     with pytest.raises(InputError):
-        imitate(fk, np.zeros((5, 47, 2)), {})
+        imitate(fk, np.zeros((5, 47, 2)))
     with pytest.raises(InputError):
-        imitate(fk, np.full((5, 48, 2), np.nan), {})
+        imitate(fk, np.full((5, 48, 2), np.nan))
     with pytest.raises(InputError):
-        fit_fk("energy", np.full((200, 7), 300.0), np.zeros((200, 48, 2)), fk.s0, fk.c0)
+        fit_fk_model("energy", np.full((200, 7), 300.0), np.zeros((200, 48, 2)), fk.s0, fk.c0)
     with pytest.raises(ConfigError):
         FKModel("quartic", fk.s0, fk.c0, {})
 
@@ -276,26 +340,63 @@ def _run(args, cfg_path):
     return CliRunner().invoke(cli, ["--quiet", "--config", str(cfg_path), *args])
 
 
+def _same_arrays(a, b):
+    ra, rb = read_artefact(a, None, None), read_artefact(b, None, None)
+    assert set(ra.arrays) == set(rb.arrays)
+    for name in sorted(set(ra.arrays) - VOLATILE_ARRAYS):
+        x, y = np.asarray(ra[name]), np.asarray(rb[name])
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        assert x.tobytes() == y.tobytes(), name
+    assert ra.config == rb.config and ra.seed == rb.seed
+
+
 def test_cli_collect_fit_imitate_and_errors(tmp_path):
     cfg = tmp_path / "small.toml"
     cfg.write_text(_SMALL)
     out = tmp_path / "out"
     r = _run(["--out", str(out), "xinren", "collect", "--samples", "900"], cfg)
     assert r.exit_code == 0, r.output
-    smp = read_artefact(out / "xinren_samples.h5", "emoreact.xinren_samples")
+    smp = read_artefact(out / "xinren_samples.h5", ARTEFACTS["xinren_samples"])
     assert smp["servo"].shape == (900, 7) and smp["shape"].shape == (900, 48, 2)
     r = _run(["--out", str(out), "xinren", "fit-fk"], cfg)
     assert r.exit_code == 0, r.output
     fk = load_fk(out / "xinren_fk.h5")
     assert fk.kind == "energy" and fk.params["A"].shape == (96, 7)
     assert (out / "xinren" / "table2.md").read_text().count("Verdict") == 1
+    assert "(2 random 600/100 partitions)" in (out / "xinren" / "table2.md").read_text()
     assert (out / "xinren" / "fig4_point_deviation.png").stat().st_size > 1000
     r = _run(["--out", str(out), "xinren", "imitate"], cfg)
     assert r.exit_code == 0, r.output
-    im = read_artefact(out / "xinren_imitation.h5", "emoreact.xinren_imitation")
+    im = read_artefact(out / "xinren_imitation.h5", ARTEFACTS["xinren_imitation"])
     assert im["performer_servos_proposed"].min() >= 0 and im["performer_servos_proposed"].max() <= 255
     assert len(im.attrs["table5"]) == 4
     assert (out / "xinren" / "table5.csv").exists()
+    # a second run finds everything current
+    r = CliRunner().invoke(cli, ["--config", str(cfg), "--out", str(out), "xinren", "imitate"])
+    assert r.exit_code == 0 and "up to date" in r.output
+
+    # the library gives the same artefacts as the CLI: same settings, same named streams
+    # (--samples is an option of collect only: the other two store the configured samples)
+    st = XinrenSettings.from_config(tomllib.loads(_SMALL)["xinren"])
+    lib = tmp_path / "lib"
+    samples = collect_samples(settings=st.replace(samples=900), rng=stream(0, "xinren.collect"))
+    samples.write(lib / "xinren_samples.h5", seed=0)
+    study = fit_fk(samples=samples, settings=st, rng=stream(0, "xinren.fit_fk"))
+    study.write(lib / "xinren_fk.h5", seed=0)
+    imitation = evaluate_imitation(models=study.models, settings=st,
+                                   rng=stream(0, "xinren.imitate"))
+    imitation.write(lib / "xinren_imitation.h5", seed=0)
+    for name in ("xinren_samples.h5", "xinren_fk.h5", "xinren_imitation.h5"):
+        _same_arrays(out / name, lib / name)
+    assert study.summary().startswith(f"{lib / 'xinren_fk.h5'}: energy FK shape")
+    assert imitation.summary().endswith(f"tables in {lib / 'xinren'}")
+    # read back, the samples and models are the ones in memory
+    back = XinrenSamples.read(out / "xinren_samples.h5")
+    np.testing.assert_array_equal(back.shape, samples.shape)
+    assert back.simulator == SimulatorSettings.from_config(st.simulator.record())
+    fks = FKModelSet.read(out / "xinren_fk.h5")
+    np.testing.assert_array_equal(fks.jaeckel, study.models.jaeckel)
+    assert fitted_settings(out / "xinren_fk.h5", XinrenSettings()) == st
 
     # wrong schema: the samples file given as the FK file
     r = _run(["--out", str(out), "xinren", "imitate", "--fk-file",
@@ -307,9 +408,11 @@ def test_cli_collect_fit_imitate_and_errors(tmp_path):
     arr["shape"] = arr["shape"].copy()
     arr["shape"][3, 2, 0] = np.nan
     bad = tmp_path / "bad_samples.h5"
-    write_artefact(bad, "emoreact.xinren_samples", arr)
+    write_artefact(bad, ARTEFACTS["xinren_samples"], arr)
     r = _run(["--out", str(out), "xinren", "fit-fk", "--samples-file", str(bad)], cfg)
     assert r.exit_code == 1 and "NaN" in r.output and len(r.output.strip().splitlines()) == 1
+    with pytest.raises(InputError, match="shape contains NaN"):
+        XinrenSamples.read(bad)
     # impossible options
     r = _run(["--out", str(out), "xinren", "imitate", "--g", "1.7"], cfg)
     assert r.exit_code == 1 and "g must lie in [0, 1]" in r.output
@@ -317,6 +420,8 @@ def test_cli_collect_fit_imitate_and_errors(tmp_path):
     assert r.exit_code == 1 and "do not fit" in r.output
     r = _run(["--out", str(out), "xinren", "collect", "--samples", "0", "--force"], cfg)
     assert r.exit_code == 1 and "--samples" in r.output
-    # missing input
+    # missing input: the message names the command that makes it
     r = _run(["--out", str(tmp_path / "empty"), "xinren", "fit-fk"], cfg)
-    assert r.exit_code == 1 and "no such artefact" in r.output
+    assert r.exit_code == 1 and "emoreact xinren collect" in r.output
+    with pytest.raises(ArtefactError, match="emoreact xinren fit-fk"):
+        FKModelSet.read(tmp_path / "empty" / "xinren_fk.h5")

@@ -1,28 +1,39 @@
 """Active Appearance Models (seed 000 §2, Equ. 1-7): building, the model, fitting, tracking and
 the geometric features of the fitted shape.
 
-Model building (:func:`build_aam`), the model and its storage (:class:`AAM`, :func:`save_aam`,
-:func:`load_aam`), fitting algorithms (:func:`fit_aam`: project-out and alternating inverse
-compositional, cascaded linear regression) and fit results (:class:`FitResult`) live in separate
-modules, after menpofit's separation of concerns.
+The stage (``emoreact fit-aam``) is :func:`build_and_fit`, from a data set and
+:class:`FitAAMSettings` (``[fit_aam]``) to an :class:`AAMFit` that writes ``aam.h5`` and
+``features.h5``. Model building (:func:`build_aam`), the model and its storage (:class:`AAM`,
+:func:`save_aam`, :func:`load_aam`), the fitter's per-model workspace (:class:`FitWorkspace`),
+the fitting algorithms chosen by class (:data:`ALGORITHMS`: project-out and alternating inverse
+compositional sharing one loop, the cascaded linear regression) and fitting (:func:`fit_aam`,
+:class:`FitResult`) live in separate modules, after menpofit's separation of concerns.
 """
 
+from ._algorithms import (ALGORITHMS, AlternatingIC, CascadeThenProjectOut, FitAlgorithm,
+                          InverseCompositional, ProjectOutIC, RegressionCascade)
 from ._appearance import FEATURES, feature_extractor
-from ._build import BUILD_DEFAULTS, build_aam, init_errors, pca_rows, perturbed_inits
-from ._detect import detect_faces, init_shape_from_box, match_box
+from ._build import build_aam, init_errors, pca_rows, perturbed_inits
+from ._detect import HaarDetector, detect_faces, init_shape_from_box, match_box
 from ._features import FEATURE_NAMES, face_frame, shape_features
-from ._fit import ALGORITHMS, FitResult, fit_aam, texture_residual
+from ._fit import FitResult, estimated_ms, fit_aam, plan_steps, texture_residual
 from ._metrics import nme, normaliser
-from ._model import AAM, SCHEMA, ScaleModel, load_aam, normalise_texture, save_aam
+from ._model import AAM, ScaleModel, load_aam, normalise_texture, save_aam
 from ._procrustes import align_similarity, apply_similarity, generalised_procrustes
+from ._settings import FitAAMSettings
+from ._stage import AAMFit, FitAAMPaths, build_and_fit, fit_plan
 from ._track import AAMTracker
 from ._warp import Frame, build_frame, sample_texture, warp_from_frame
+from ._workspace import FitWorkspace, LevelWorkspace
 
 __all__ = [
-    "AAM", "AAMTracker", "ALGORITHMS", "BUILD_DEFAULTS", "FEATURES", "FEATURE_NAMES", "FitResult", "Frame",
-    "SCHEMA", "ScaleModel", "align_similarity", "apply_similarity", "build_aam", "build_frame",
-    "detect_faces", "face_frame", "feature_extractor", "fit_aam", "generalised_procrustes", "init_errors",
+    "AAM", "AAMFit", "AAMTracker", "ALGORITHMS", "AlternatingIC", "CascadeThenProjectOut",
+    "FEATURES", "FEATURE_NAMES", "FitAAMPaths", "FitAAMSettings", "FitAlgorithm", "FitResult",
+    "FitWorkspace", "Frame", "HaarDetector", "InverseCompositional", "LevelWorkspace",
+    "ProjectOutIC", "RegressionCascade", "ScaleModel", "align_similarity", "apply_similarity",
+    "build_aam", "build_and_fit", "build_frame", "detect_faces", "estimated_ms", "face_frame",
+    "feature_extractor", "fit_aam", "fit_plan", "generalised_procrustes", "init_errors",
     "init_shape_from_box", "load_aam", "match_box", "nme", "normalise_texture", "normaliser",
-    "pca_rows", "perturbed_inits", "sample_texture", "save_aam", "shape_features",
+    "pca_rows", "perturbed_inits", "plan_steps", "sample_texture", "save_aam", "shape_features",
     "texture_residual", "warp_from_frame",
 ]

@@ -15,29 +15,19 @@ from scipy.linalg import eigh
 from scipy.spatial import Delaunay
 
 from ..errors import ConfigError, InputError
+from ._algorithms import ALGORITHMS
 from ._appearance import feature_extractor
-from ._detect import DETECTOR_DEFAULTS, detect_faces, init_shape_from_box, learn_box_template, match_box
-from ._fit import (ALGORITHMS, _inv2, _Level, _to_level, estimated_ms, fit_aam, level_image,
-                   prepare_image, prepare_tables, shape_diagonal)
+from ._detect import init_shape_from_box, learn_box_template, match_box
+from ._fit import estimated_ms, fit_aam, level_image, prepare_image, shape_diagonal, to_level
 from ._metrics import nme
 from ._model import AAM, ScaleModel, normalise_texture
 from ._procrustes import align_similarity, apply_similarity, generalised_procrustes, similarity_params
+from ._settings import FitAAMSettings
+from ._tables import prepare_tables
 from ._warp import build_frame, sample_texture
+from ._workspace import FitWorkspace, LevelWorkspace, cascade_weights, inv2
 
-__all__ = ["BUILD_DEFAULTS", "build_aam", "init_errors", "perturbed_inits", "pca_rows"]
-
-BUILD_DEFAULTS: dict[str, Any] = {
-    "scales": [0.5, 1.0], "diagonal": 90.0, "colour": False, "features": "grey", "image_diagonal": 0.0,
-    "shape_variance": 0.95, "max_shape_modes": 30,
-    "texture_variance": 0.95, "max_texture_modes": 120, "appearance_variance": 0.98,
-    "shape_clip": 3.0, "tolerance": 0.05,
-    "poic_iterations": 20, "aic_iterations": 8,
-    "sdm_stages": 3, "sdm_pixels": 1200, "sdm_perturbations": 12, "sdm_ridge": 0.05,
-    "sdm_max_samples": 20000, "sdm_broad_fraction": 0.5, "sdm_spread": [0.06, 5.0, 0.05],
-    "candidates": ["poic", "aic", "sdm"], "time_budget_ms": 4.0,
-    "select_faces": 100, "residual_quantile": 0.99, "residual_margin": 1.25,
-    "box_max_faces": 2000, **DETECTOR_DEFAULTS,
-}
+__all__ = ["build_aam", "init_errors", "perturbed_inits", "pca_rows"]
 
 Progress = Callable[[Iterable], Iterable]
 
@@ -101,23 +91,6 @@ def _similarity_basis(s0: np.ndarray) -> np.ndarray:
     return np.stack([c.ravel(), rot.ravel(), tx.ravel(), ty.ravel()], 1)
 
 
-def _check_config(cfg: dict[str, Any]) -> None:
-    scales = list(cfg["scales"])
-    if not scales or any(not (0 < f <= 1.0) for f in scales) or sorted(scales) != scales:
-        raise ConfigError(f"[fit_aam] scales must be increasing fractions in (0, 1], got {scales}")
-    for key in ("shape_variance", "texture_variance", "appearance_variance"):
-        if not (0 < float(cfg[key]) <= 1):
-            raise ConfigError(f"[fit_aam] {key} must be in (0, 1], got {cfg[key]}")
-    if not (float(cfg["image_diagonal"]) == 0 or float(cfg["image_diagonal"]) >= 20):
-        raise ConfigError(f"[fit_aam] image_diagonal must be 0 (= diagonal) or >= 20 px, got {cfg['image_diagonal']}")
-    if float(cfg["diagonal"]) < 20:
-        raise ConfigError(f"[fit_aam] diagonal must be >= 20 px, got {cfg['diagonal']}")
-    feature_extractor(cfg["features"])              # an unknown name is a ConfigError here
-    bad = [a for a in cfg["candidates"] if a not in ALGORITHMS]
-    if bad or not cfg["candidates"]:
-        raise ConfigError(f"[fit_aam] candidates: unknown algorithm(s) {bad} (known: {', '.join(ALGORITHMS)})")
-
-
 # ------------------------------------------------------------------------- init error model
 
 
@@ -157,7 +130,7 @@ _DEFAULT_SPREAD = np.array([0.08, np.deg2rad(6.0), 0.05, 0.05])
 # ------------------------------------------------------------------------------------- build
 
 
-def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | None,
+def build_aam(images: np.ndarray, landmarks: np.ndarray, settings: FitAAMSettings,
               rng: np.random.Generator, *, val_images: np.ndarray | None = None,
               val_landmarks: np.ndarray | None = None, progress: Progress = _identity,
               log: Callable[[str], None] = lambda m: None) -> AAM:
@@ -169,8 +142,8 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
         Training faces (grey or BGR).
     landmarks : ndarray, shape (n, P, 2)
         Their landmarks, pixels, any point count P >= 3.
-    cfg : dict
-        The ``[fit_aam]`` section (missing keys take :data:`BUILD_DEFAULTS`).
+    settings : FitAAMSettings
+        The ``[fit_aam]`` settings (those of :meth:`FitAAMSettings.build_config` are read).
     rng : numpy.random.Generator
         Draws the regression cascade's training perturbations and the selection subset.
     val_images, val_landmarks : optional
@@ -183,18 +156,19 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
     -------
     AAM
     """
-    cfg = {**BUILD_DEFAULTS, **(cfg or {})}
-    _check_config(cfg)
+    if not isinstance(settings, FitAAMSettings):
+        raise TypeError(f"build_aam takes FitAAMSettings (FitAAMSettings.from_config(section) for "
+                        f"a config dict), got {type(settings).__name__}")
     L = np.asarray(landmarks, dtype=np.float64)
     if L.ndim != 3 or L.shape[2] != 2 or L.shape[1] < 3:
         raise InputError(f"landmarks must be (n, P, 2) with P >= 3, got {L.shape}")
     if not np.all(np.isfinite(L)):
         raise InputError("training landmarks contain NaN")
     n, P = L.shape[:2]
-    channels = 3 if cfg["colour"] else 1
-    extractor = feature_extractor(cfg["features"])
+    channels = 3 if settings.colour else 1
+    extractor = feature_extractor(settings.features)
     tex_channels = extractor.channels(channels)
-    gradients = any(a != "sdm" for a in cfg["candidates"])
+    gradients = any(ALGORITHMS[a].needs_gradients for a in settings.candidates)
     if channels == 3 and np.asarray(images).ndim != 4:
         raise ConfigError("[fit_aam] colour = true needs colour (BGR) images; the data set is grey")
     t_start = time.perf_counter()
@@ -204,7 +178,7 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
     Xs = (aligned - mean).reshape(n, -1)
     U, sv, Vt = np.linalg.svd(Xs, full_matrices=False)
     svar = sv ** 2 / max(n - 1, 1)
-    ks = min(_choose_k(svar, float(cfg["shape_variance"]), int(cfg["max_shape_modes"])), n - 1)
+    ks = min(_choose_k(svar, float(settings.shape_variance), int(settings.max_shape_modes)), n - 1)
     shape_modes = Vt[:ks].T.copy()
     shape_var = svar[:ks]
     b_s = Xs @ shape_modes
@@ -213,10 +187,10 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
         f"{len(triangles)} triangles")
 
     # reference frames, one per scale
-    diag = float(cfg["diagonal"])
-    vdiag = float(cfg["image_diagonal"]) or diag       # resolution the face is seen at
+    diag = float(settings.diagonal)
+    vdiag = float(settings.image_diagonal) or diag       # resolution the face is seen at
     scales: list[ScaleModel] = []
-    for f in cfg["scales"]:
+    for f in settings.scales:
         frame = build_frame(mean, triangles, diag * f)
         A, _ = align_similarity(mean, frame.shape)
         sigma = float(np.hypot(A[0, 0], A[1, 0]))
@@ -233,20 +207,20 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
         for sm, X in zip(scales, texs):
             im, kx, ky = level_image(img, sm.factor * vdiag / d)
             X[i] = normalise_texture(sample_texture(extractor(im), sm.frame,
-                                                    _to_level(L[i], kx, ky)).ravel())
+                                                    to_level(L[i], kx, ky)).ravel())
 
     # texture PCA (Equ. 3) and combined model (Equ. 4-5) per scale
     for sm, X in zip(scales, texs):
         mean_g = X.mean(axis=0)
         for lo in range(0, n, 4096):
             X[lo:lo + 4096] -= mean_g
-        modes, tvar, b_g = pca_rows(X, float(cfg["texture_variance"]), int(cfg["max_texture_modes"]))
+        modes, tvar, b_g = pca_rows(X, float(settings.texture_variance), int(settings.max_texture_modes))
         sm.tex_mean, sm.tex_modes, sm.tex_var = mean_g, modes, tvar
         sm.ws = float(np.sqrt(tvar.sum() / shape_var.sum()))
         b = np.concatenate([sm.ws * b_s, b_g], axis=1)
         w, Q = eigh(b.T @ b / max(n - 1, 1))
         w, Q = np.maximum(w[::-1], 0), Q[:, ::-1]
-        kc = _choose_k(w, float(cfg["appearance_variance"]), b.shape[1])
+        kc = _choose_k(w, float(settings.appearance_variance), b.shape[1])
         sm.q, sm.c_var = Q[:, :kc].copy(), w[:kc]
         prepare_tables(sm, tex_channels, triangles, gradients=gradients)
         log(f"scale {sm.factor:g}: {sm.frame.n_pixels} px, {modes.shape[1]} texture modes, "
@@ -255,18 +229,18 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
 
     model = AAM(mean_shape=mean, shape_modes=shape_modes, shape_var=shape_var,
                 triangles=triangles, diagonal=diag, channels=channels, scales=scales,
-                box_template=np.zeros((P, 2)), meta={"shape_clip": float(cfg["shape_clip"]),
-                                                       "tolerance": float(cfg["tolerance"]),
+                box_template=np.zeros((P, 2)), meta={"shape_clip": float(settings.shape_clip),
+                                                       "tolerance": float(settings.tolerance),
                                                        "n_train": int(n)},
-                features=extractor.name, image_diagonal=float(cfg["image_diagonal"]))
-    det = {k: cfg[k] for k in DETECTOR_DEFAULTS}
-    model.meta["detector"] = det
+                features=extractor.name, image_diagonal=float(settings.image_diagonal))
+    detector = settings.detector
+    model.meta["detector"] = detector.as_dict()
 
     # box-to-shape similarity from Haar detections on (up to box_max_faces) training faces
-    sub = rng.permutation(n)[: int(cfg["box_max_faces"])]
+    sub = rng.permutation(n)[: int(settings.box_max_faces)]
     boxes, idx = [], []
     for i in progress(sub):
-        found = detect_faces(np.asarray(images[i]), **det)
+        found = detector(np.asarray(images[i]))
         j = match_box(found, L[i])
         if j >= 0:
             boxes.append(found[j])
@@ -293,62 +267,64 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, cfg: dict[str, Any] | N
         errors = np.random.default_rng(0).normal(0, 1, (200, 4)) * _DEFAULT_SPREAD + errors.mean(0)
     model.meta["init_errors"] = errors.tolist() if len(errors) <= 4000 else errors[:4000].tolist()
 
+    # the workspace of the model so far (no cascade yet) for the threshold and the cascade's
+    # training; the plan selection's fits use the complete model's own (model.workspace)
+    levels = FitWorkspace(model).levels
     # quality threshold: texture residual at the true shapes of held-out faces (validation split
     # when given: training faces are explained better than unseen ones and would set it too low)
-    levels = [_Level(model, sm) for sm in scales]
-    for lv in levels:
-        lv.lim = np.sqrt(shape_var)
     held = val_landmarks is not None and len(val_landmarks) >= 10
     src_img, src_l = (val_images, np.asarray(val_landmarks, np.float64)) if held else (images, L)
     res = []
     for i in rng.permutation(len(src_l))[:500]:
         img = prepare_image(src_img[i], channels)
         im, kx, ky = level_image(img, vdiag / shape_diagonal(src_l[i]))
-        res.append(levels[-1].residual(levels[-1].sample(extractor(im), _to_level(src_l[i], kx, ky))))
-    model.residual_threshold = float(np.quantile(res, float(cfg["residual_quantile"]))
-                                     * float(cfg["residual_margin"]))
+        fine = levels[-1]
+        res.append(fine.residual(fine.sample(extractor(im), to_level(src_l[i], kx, ky))))
+    model.residual_threshold = float(np.quantile(res, float(settings.residual_quantile))
+                                     * float(settings.residual_margin))
     model.meta["residual_at_truth_median"] = float(np.median(res))
     model.meta["residual_calibration"] = "validation" if held else "training"
 
     # regression cascade
-    if any("sdm" in a for a in cfg["candidates"]):
-        _train_sdm(model, levels, images, L, errors, cfg, rng, progress, log)
+    if any(ALGORITHMS[a].needs_cascade for a in settings.candidates):
+        _train_sdm(model, levels, images, L, errors, settings, rng, progress, log)
 
     # choose the algorithm per scale by measurement
-    _select_plan(model, images, L, val_images, val_landmarks, errors, cfg, rng, log)
+    _select_plan(model, images, L, val_images, val_landmarks, errors, settings, rng, log)
     model.meta["build_seconds"] = float(time.perf_counter() - t_start)
     return model
 
 
-def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, progress, log) -> None:
+def _train_sdm(model: AAM, levels: tuple[LevelWorkspace, ...], images, L, errors,
+               settings: FitAAMSettings, rng, progress, log) -> None:
     """Train the cascade of linear regressors (Cootes' ``δp = R δg``, in stages) level by level
     on perturbed initialisations drawn from the measured box-initialisation errors; samples
     carry their shapes from one stage and level to the next, as the fitter will."""
     n, P = L.shape[:2]
-    per = max(1, min(int(cfg["sdm_perturbations"]), int(cfg["sdm_max_samples"]) // n))
+    per = max(1, min(int(settings.sdm_perturbations), int(settings.sdm_max_samples) // n))
     face = np.repeat(np.arange(n), per)
     truth = L[face]
     # half the samples start like the measured Haar initialisations, half from a broader
     # Gaussian (sdm_spread) so that the cascade also recovers from worse starts (tracking, other
     # detectors, perturbed-truth benchmarks)
     cur = perturbed_inits(model.mean_shape, truth, errors, rng)
-    broad = rng.random(face.size) < float(cfg["sdm_broad_fraction"])
+    broad = rng.random(face.size) < float(settings.sdm_broad_fraction)
     if broad.any():
-        sc, rot, sh = (float(v) for v in cfg["sdm_spread"])
+        sc, rot, sh = (float(v) for v in settings.sdm_spread)
         e = np.column_stack([rng.normal(0, sc, broad.sum()), rng.normal(0, np.deg2rad(rot), broad.sum()),
                              rng.normal(0, sh, (broad.sum(), 2))])
         cur[broad] = perturbed_inits(model.mean_shape, truth[broad], e, rng, jitter=0.0)
     d0 = np.array([shape_diagonal(s) for s in cur])
-    clip = float(cfg["shape_clip"])
-    ridge = float(cfg["sdm_ridge"])
-    stages = int(cfg["sdm_stages"])
+    clip = float(settings.shape_clip)
+    ridge = float(settings.sdm_ridge)
+    stages = int(settings.sdm_stages)
     channels = model.tex_channels
     extractor = model.extractor
     for lv, sm in zip(levels, model.scales):
         npx = sm.frame.n_pixels
-        keep = np.sort(np.random.default_rng(1234).permutation(npx)[: int(cfg["sdm_pixels"])])
+        keep = np.sort(np.random.default_rng(1234).permutation(npx)[: int(settings.sdm_pixels)])
         sm.tables["sdm_pixels"] = keep
-        lv.sdm_w = np.ascontiguousarray(sm.frame.weights[keep], dtype=np.float32)
+        sdm_w = cascade_weights(sm, keep)
         F = keep.size * channels
         rs = []
         starts = np.searchsorted(face, np.arange(n + 1))
@@ -361,19 +337,19 @@ def _train_sdm(model: AAM, levels: list[_Level], images, L, errors, cfg, rng, pr
                 img = prepare_image(images[i], channels)
                 for j in range(starts[i], starts[i + 1]):
                     im, kx, ky = level_image(img, sm.factor * model.view_diagonal / d0[j])
-                    sl = _to_level(cur[j], kx, ky)
+                    sl = to_level(cur[j], kx, ky)
                     A, t = lv.align(sl)
-                    Ai = _inv2(A)
-                    tl = _to_level(truth[j], kx, ky)
+                    Ai = inv2(A)
+                    tl = to_level(truth[j], kx, ky)
                     tgt[j] = (((tl - t) @ Ai.T) - ((sl - t) @ Ai.T)).ravel() @ lv.B
-                    phi[j, :-1] = lv.sample(extractor(im), sl, lv.sdm_w)
+                    phi[j, :-1] = lv.sample(extractor(im), sl, sdm_w)
                     sims.append((kx, ky, A, t))
             rs.append(_ridge(phi, tgt, ridge))
             dp = (phi @ rs[-1].T).astype(np.float64)
             for j in range(face.size):
                 kx, ky, A, t = sims[j]
-                sl = _to_level(cur[j], kx, ky)
-                frame_s = (sl - t) @ _inv2(A).T + (lv.B @ dp[j]).reshape(P, 2)
+                sl = to_level(cur[j], kx, ky)
+                frame_s = (sl - t) @ inv2(A).T + (lv.B @ dp[j]).reshape(P, 2)
                 new, *_ = lv.project(frame_s @ A.T + t, clip)
                 cur[j] = (new + 0.5) / np.array([kx, ky]) - 0.5
             err = np.mean([nme(c, t) for c, t in zip(cur[:2000], truth[:2000])])
@@ -420,23 +396,24 @@ def _ridge(phi: np.ndarray, tgt: np.ndarray, ridge: float) -> np.ndarray:
     return np.concatenate([W, b[:, None]], axis=1).astype(np.float32)
 
 
-def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, rng, log) -> None:
+def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors,
+                 settings: FitAAMSettings, rng, log) -> None:
     """Measure every combination of candidate algorithms per scale on held-out faces and keep the
     most accurate one within the time budget (among those within 1 % of the best score, the
     cheapest). Two initialisation sets are scored, equally weighted: the Haar detections (the
     deployment case) and perturbed truth from the broad ``sdm_spread`` Gaussian (worse starts, as
     in tracking or from another detector) — a plan that only copes with easy starts loses."""
     if val_images is None or val_landmarks is None or len(val_landmarks) == 0:
-        pick = rng.permutation(len(L))[: int(cfg["select_faces"])]
+        pick = rng.permutation(len(L))[: int(settings.select_faces)]
         vi, vl = [images[i] for i in pick], L[pick]
     else:
-        pick = rng.permutation(len(val_landmarks))[: int(cfg["select_faces"])]
+        pick = rng.permutation(len(val_landmarks))[: int(settings.select_faces)]
         vi, vl = [val_images[i] for i in pick], np.asarray(val_landmarks, np.float64)[pick]
     sets = {}
     inits, truth, imgs = [], [], []
-    det = model.meta["detector"]
+    detector = model.detector
     for im, t in zip(vi, vl):
-        found = detect_faces(np.asarray(im), **det)
+        found = detector(np.asarray(im))
         j = match_box(found, t)
         if j >= 0:
             inits.append(init_shape_from_box(model, found[j]))
@@ -444,14 +421,13 @@ def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, 
             imgs.append(im)
     if len(inits) >= 10:
         sets["haar"] = (imgs, inits, truth)
-    sc, rot, sh = (float(v) for v in cfg["sdm_spread"])
+    sc, rot, sh = (float(v) for v in settings.sdm_spread)
     e = np.column_stack([rng.normal(0, sc, len(vl)), rng.normal(0, np.deg2rad(rot), len(vl)),
                          rng.normal(0, sh, (len(vl), 2))])
     sets["perturbed"] = (list(vi), list(perturbed_inits(model.mean_shape, np.asarray(vl), e, rng,
                                                         jitter=0.0)), list(vl))
-    iters = {"poic": int(cfg["poic_iterations"]), "aic": int(cfg["aic_iterations"]),
-             "sdm": int(cfg["sdm_stages"]), "sdm+poic": int(cfg["poic_iterations"])}
-    cands = [a for a in cfg["candidates"] if a in ALGORITHMS]
+    iters = {a: ALGORITHMS[a].iterations(settings) for a in ALGORITHMS}
+    cands = list(settings.candidates)
     table = []
     for combo in itertools.product(cands, repeat=len(model.scales)):
         plan = [{"algorithm": a, "iterations": iters[a]} for a in combo]
@@ -472,7 +448,7 @@ def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors, cfg, 
         table.append(row)
     # the budget is applied to the deterministic cost estimate (same data, config and seed ->
     # same plan); the measured times are stored beside it
-    budget = float(cfg["time_budget_ms"])
+    budget = float(settings.time_budget_ms)
     ok = [r for r in table if r["est_ms_median"] <= budget] or table
     best = min(r["score"] for r in ok)
     near = [r for r in ok if r["score"] <= best * 1.01]

@@ -3,7 +3,9 @@ initialisation learned on the training set."""
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from functools import lru_cache
+from typing import Any
 
 import cv2
 import numpy as np
@@ -11,10 +13,8 @@ import numpy as np
 from ..errors import InputError
 from ._procrustes import align_similarity, apply_similarity
 
-__all__ = ["DETECTOR_DEFAULTS", "detect_faces", "init_shape_from_box", "learn_box_template",
+__all__ = ["HaarDetector", "detect_faces", "init_shape_from_box", "learn_box_template",
            "match_box"]
-
-DETECTOR_DEFAULTS = {"scale_factor": 1.05, "min_neighbors": 4, "min_size_frac": 0.2}
 
 
 @lru_cache(maxsize=1)
@@ -53,6 +53,30 @@ def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors:
     boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
     order = np.argsort(-(boxes[:, 2] * boxes[:, 3]), kind="stable")
     return boxes[order]
+
+
+@dataclass(frozen=True)
+class HaarDetector:
+    """The Haar-cascade parameters a model was built with (``[fit_aam] scale_factor``,
+    ``min_neighbors``, ``min_size_frac``; the model stores them in ``meta["detector"]``, see
+    :attr:`~._model.AAM.detector`).
+
+    Values are kept as given (a stored int stays an int), so :meth:`as_dict` gives back exactly
+    what was stored.
+    """
+
+    scale_factor: float
+    min_neighbors: int
+    min_size_frac: float
+
+    def __call__(self, gray: np.ndarray) -> np.ndarray:
+        """Faces in ``gray``, largest first: :func:`detect_faces` with these parameters."""
+        return detect_faces(gray, scale_factor=self.scale_factor,
+                            min_neighbors=self.min_neighbors, min_size_frac=self.min_size_frac)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The parameters as :func:`detect_faces` keywords (the model's ``meta["detector"]``)."""
+        return asdict(self)
 
 
 def init_shape_from_box(model, box: np.ndarray) -> np.ndarray:

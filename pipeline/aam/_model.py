@@ -1,7 +1,7 @@
 """The Active Appearance Model: shape model (Equ. 1), texture model (Equ. 2-3), combined
 appearance model (Equ. 4-7), and the per-scale reference frames and fitting tables.
 
-Storage layout in ``aam.h5`` (schema ``emoreact.aam`` v1): global arrays at the root
+Storage layout in ``aam.h5`` (registry kind ``aam``, :data:`~..registry.ARTEFACTS`): global arrays at the root
 (``mean_shape``, ``shape_modes``, ``shape_var``, ``triangles``, ``box_template``) and one group
 ``scale{l}/`` per resolution level (coarse to fine) with its frame, texture model, combined model
 and fitter tables. Root attributes hold the scalars (``diagonal``, ``channels``, ``plan``, ...).
@@ -11,20 +11,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..artefacts import read_artefact, write_artefact
 from ..errors import ArtefactError, ConfigError
+from ..registry import ARTEFACTS
 from ._appearance import FeatureImage, feature_extractor
+from ._detect import HaarDetector
 from ._procrustes import align_similarity, apply_similarity
 from ._warp import Frame, warp_from_frame
 
-__all__ = ["AAM", "SCHEMA", "ScaleModel", "load_aam", "normalise_texture", "save_aam"]
+if TYPE_CHECKING:
+    from ._workspace import FitWorkspace
 
-SCHEMA = "emoreact.aam"
-SCHEMA_VERSION = 1
+__all__ = ["AAM", "ScaleModel", "load_aam", "normalise_texture", "save_aam"]
 
 
 def normalise_texture(g_im: np.ndarray) -> np.ndarray:
@@ -67,7 +69,8 @@ class ScaleModel:
         Eigenvectors ``Q`` of the combined model (Equ. 5); rows ``[:ks]`` are ``Q_s``.
     c_var : ndarray, shape (kc,)
     tables : dict of str to ndarray
-        Fitter tables (precomputed Jacobians, regression matrices); see ``_fit.py``.
+        Fitter tables (precomputed Jacobians, regression matrices); see :mod:`._tables` and
+        :mod:`._workspace`.
     """
 
     factor: float
@@ -111,10 +114,14 @@ class AAM:
     plan : list of dict
         Per scale (coarse to fine): ``{"algorithm": ..., "iterations": ...}`` — the default fit.
     meta : dict
-        Build measurements and settings (markup, detector parameters, selection table, ...).
+        Build measurements and settings (markup, detector parameters, selection table, ...), as
+        stored; read the settings through :attr:`shape_clip`, :attr:`tolerance` and
+        :attr:`detector`.
     features : str
         The dense feature image the texture is sampled from (``grey``, ``igo``, ``hog``; see
         :mod:`._appearance`); textures have ``tex_channels`` values per frame pixel.
+    image_diagonal : float
+        See :attr:`view_diagonal`.
     """
 
     mean_shape: np.ndarray
@@ -130,6 +137,38 @@ class AAM:
     meta: dict[str, Any] = field(default_factory=dict)
     features: str = "grey"
     image_diagonal: float = 0.0
+    # the fitter's workspace (Pinocchio's model/data split): see :attr:`workspace`
+    _workspace: FitWorkspace | None = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def workspace(self) -> FitWorkspace:
+        """The fitter's :class:`~._workspace.FitWorkspace` for this model, built on first use.
+
+        It is derived from the scales' tables as they are then; a model is complete when
+        :func:`~._build.build_aam` returns it or :func:`load_aam` has read it, and is not changed
+        afterwards. A copy of the model (``copy.copy``) builds its own.
+        """
+        ws = self._workspace
+        if ws is None or ws.model is not self:
+            from ._workspace import FitWorkspace
+
+            ws = self._workspace = FitWorkspace(self)
+        return ws
+
+    @property
+    def shape_clip(self) -> float:
+        """Default ``|b_s|`` limit of a fit, standard deviations (``[fit_aam] shape_clip``)."""
+        return float(self.meta["shape_clip"])
+
+    @property
+    def tolerance(self) -> float:
+        """Default convergence test of a fit, frame px (``[fit_aam] tolerance``)."""
+        return float(self.meta["tolerance"])
+
+    @property
+    def detector(self) -> HaarDetector:
+        """The Haar detector the model was built with (its box template fits its boxes)."""
+        return HaarDetector(**self.meta["detector"])
 
     @property
     def view_diagonal(self) -> float:
@@ -270,7 +309,7 @@ def _frame_arrays(prefix: str, f: Frame) -> dict[str, np.ndarray]:
 
 def save_aam(path: str | Path, model: AAM, *, config: Any = None, seed: int | None = None,
              inputs: Any = ()) -> Path:
-    """Write ``model`` to ``path`` as an ``emoreact.aam`` artefact (atomic)."""
+    """Write ``model`` to ``path`` as an ``aam`` artefact (atomic; registry kind ``aam``)."""
     arrays: dict[str, np.ndarray] = {
         "mean_shape": model.mean_shape, "shape_modes": model.shape_modes,
         "shape_var": model.shape_var, "triangles": model.triangles,
@@ -294,21 +333,21 @@ def save_aam(path: str | Path, model: AAM, *, config: Any = None, seed: int | No
         "plan": model.plan, "meta": model.meta, "features": str(model.features),
         "image_diagonal": float(model.image_diagonal),
     }
-    return write_artefact(path, SCHEMA, arrays, schema_version=SCHEMA_VERSION, attrs=attrs,
+    return write_artefact(path, ARTEFACTS["aam"], arrays, attrs=attrs,
                           units={"mean_shape": "unit-norm model frame",
                                  "box_template": "face-box units"},
                           config=config, seed=seed, inputs=inputs)
 
 
 def load_aam(path: str | Path) -> AAM:
-    """Read an ``emoreact.aam`` artefact written by :func:`save_aam`.
+    """Read an ``aam`` artefact written by :func:`save_aam`.
 
     Raises
     ------
     ArtefactError
         Missing file, wrong schema/version, or missing arrays (the message names the file).
     """
-    art = read_artefact(path, SCHEMA, SCHEMA_VERSION)
+    art = read_artefact(path, ARTEFACTS["aam"])
     a = art.attrs
     try:
         tri = art["triangles"].astype(np.int32)
@@ -329,8 +368,10 @@ def load_aam(path: str | Path) -> AAM:
                     shape_var=art["shape_var"], triangles=tri, diagonal=float(a["diagonal"]),
                     channels=int(a["channels"]), scales=scales, box_template=art["box_template"],
                     residual_threshold=float(a["residual_threshold"]), plan=list(a["plan"]),
-                    meta=dict(a.get("meta") or {}), features=str(a.get("features", "grey")),
-                    image_diagonal=float(a.get("image_diagonal", 0.0)))
+                    meta=dict(a["meta"] or {}),
+                    # files from before feature AAMs have neither attribute: grey, frame-sized
+                    features=str(a["features"]) if "features" in a else "grey",
+                    image_diagonal=float(a["image_diagonal"]) if "image_diagonal" in a else 0.0)
         model.extractor                                   # an unknown feature name fails here
     except KeyError as exc:
         raise ArtefactError(f"{art.path}: incomplete AAM artefact (missing {exc})") from None

@@ -3,11 +3,13 @@ face is re-detected when the fit quality (texture residual) drops or the track i
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from ._detect import detect_faces, init_shape_from_box
+from ..errors import ConfigError
+from ._detect import init_shape_from_box
 from ._fit import FitResult, fit_aam
 
 __all__ = ["AAMTracker"]
@@ -19,10 +21,14 @@ class AAMTracker:
     Parameters
     ----------
     model : AAM
-    cfg : dict, optional
-        ``redetect_residual`` (float; default the model's ``residual_threshold``): re-detect when
-        the last fit's residual exceeds it; ``redetect_every`` (int, 0 = never): re-detect
-        periodically anyway.
+    cfg : mapping, optional
+        The keyword options below as a mapping (its values win; another key is a
+        :class:`ConfigError`).
+    redetect_residual : float, optional
+        Re-detect when the last fit's residual exceeds it (None or <= 0: the model's
+        ``residual_threshold``).
+    redetect_every : int
+        Re-detect periodically anyway, every this many frames (0 = never).
 
     Attributes
     ----------
@@ -31,12 +37,17 @@ class AAMTracker:
         How many times the detector ran.
     """
 
-    def __init__(self, model, cfg: dict[str, Any] | None = None):
-        cfg = dict(cfg or {})
+    def __init__(self, model, cfg: Mapping[str, Any] | None = None, *,
+                 redetect_residual: float | None = None, redetect_every: int = 0):
+        options = {"redetect_residual": redetect_residual, "redetect_every": redetect_every}
+        unknown = sorted(set(cfg or {}) - set(options))
+        if unknown:
+            raise ConfigError(f"AAMTracker: unknown option(s) {unknown} (known: {sorted(options)})")
+        options.update(cfg or {})
         self.model = model
-        thr = cfg.get("redetect_residual")
+        thr = options["redetect_residual"]
         self.redetect_residual = float(model.residual_threshold if thr is None or thr <= 0 else thr)
-        self.redetect_every = int(cfg.get("redetect_every", 0) or 0)
+        self.redetect_every = int(options["redetect_every"] or 0)
         self.last: FitResult | None = None
         self.frames = 0
         self.detections = 0
@@ -46,7 +57,7 @@ class AAMTracker:
 
     def _detect(self, gray: np.ndarray) -> FitResult | None:
         self.detections += 1
-        boxes = detect_faces(gray, **self.model.meta.get("detector", {}))
+        boxes = self.model.detector(gray)
         if len(boxes) == 0:
             return None
         return fit_aam(self.model, gray, init_shape_from_box(self.model, boxes[0]))

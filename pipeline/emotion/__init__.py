@@ -1,12 +1,21 @@
 """The emotion-level network of seed 000 (§3, §6 A): a feed-forward net from AAM features to a
 continuous level 1 (very sad) .. 3 (neutral) .. 5 (very happy), trained by Differential Evolution
 ("neural evolution", Equ. 15), by backpropagation, or by DE followed by gradient steps (hybrid).
+
+The stage (``emoreact train``)::
+
+    settings = TrainSettings(method="de")                       # [train] of configs/default.toml
+    trained = train_emotion(features=load_features("outputs/features.h5"), settings=settings,
+                            rng=stream(seed, "train"))
+    trained.write("outputs/model.h5", seed=seed)                # ARTEFACTS["model"]
+
+and its sweeps (``emoreact train --sweep table1|table2|compare``): :func:`run_sweep` ->
+:class:`SweepResult`, whose :meth:`~SweepResult.write` makes ``<out>/train_sweep/``.
 """
 
 from ._backprop import BPResult, BPSettings, glorot_init, run_backprop
 from ._data import (
     BASELINES,
-    FEATURES_SCHEMA,
     FeatureSplits,
     Standardiser,
     evaluate,
@@ -26,13 +35,13 @@ from ._de import (
     select_donors,
 )
 from ._model import (
-    METHODS,
-    MODEL_SCHEMA,
     EmotionModel,
-    TrainSettings,
+    TrainedModel,
+    baseline_relative,
     load_emotion_model,
+    model_file,
+    model_is_current,
     save_emotion_model,
-    settings_from_config,
     train_emotion,
 )
 from ._network import (
@@ -45,24 +54,29 @@ from ._network import (
     population_forward,
     population_loss,
 )
+from ._settings import METHODS, TrainSettings
+from ._sweep import SWEEP_FOLDER, SWEEPS, SweepResult, run_sweep, sweep_is_current
 from ._synthetic import teacher_features
 
 __all__ = [
+    "baseline_relative",
     "ACTIVATIONS",
     "Architecture",
     "BASELINES",
-    "PassBuffers",
     "BPResult",
     "BPSettings",
     "DEResult",
     "DESettings",
     "EmotionModel",
-    "FEATURES_SCHEMA",
     "FeatureSplits",
     "METHODS",
-    "MODEL_SCHEMA",
+    "PassBuffers",
+    "SWEEPS",
+    "SWEEP_FOLDER",
     "Standardiser",
+    "SweepResult",
     "TrainSettings",
+    "TrainedModel",
     "augment_T",
     "binomial_crossover",
     "evaluate",
@@ -74,16 +88,19 @@ __all__ = [
     "load_emotion_model",
     "load_features",
     "loss_and_grad",
+    "model_file",
+    "model_is_current",
     "population_forward",
     "population_loss",
     "round_level",
     "run_backprop",
     "run_de",
+    "run_sweep",
     "save_emotion_model",
     "select_donors",
-    "settings_from_config",
     "splits_from_arrays",
     "subject_baselines",
+    "sweep_is_current",
     "teacher_features",
     "train_emotion",
 ]

@@ -14,23 +14,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from ._network import DIFFERENTIABLE, Architecture, check_stopping, forward, loss_and_grad
+from ._network import DIFFERENTIABLE, Architecture, forward, loss_and_grad
 
 __all__ = ["BPSettings", "BPResult", "glorot_init", "run_backprop"]
 
+#: ``sgd`` (gradient descent with momentum) and ``adam``
 OPTIMIZERS = ("sgd", "adam")
 
 
-@dataclass
+@dataclass(frozen=True)
 class BPSettings:
-    """Backpropagation settings (the ``bp_*`` keys of ``[train]``).
+    """What :func:`run_backprop` reads: the ``bp_*`` keys of ``[train]``, built (and checked) by
+    :attr:`~._settings.TrainSettings.bp`, e.g. ``TrainSettings(bp_lr=0.1).bp``.
 
     Parameters
     ----------
     optimizer : {"sgd", "adam"}
         ``sgd`` is gradient descent with momentum ``v <- m v - η g``, ``w <- w + v``.
     lr : float
-        η.
+        η > 0.
     momentum : float
         In [0, 1); sgd only.
     batch : int
@@ -44,27 +46,14 @@ class BPSettings:
         Stop after this many seconds (0: no limit).
     """
 
-    optimizer: str = "adam"
-    lr: float = 0.003
-    momentum: float = 0.9
-    batch: int = 32
-    epochs: int = 300
-    patience: int = 40
-    loss: str = "l2"
-    time_budget: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.optimizer not in OPTIMIZERS:
-            raise ConfigError(f"bp_optimizer must be 'sgd' or 'adam', got {self.optimizer!r}")
-        if not float(self.lr) > 0:
-            raise ConfigError(f"bp_lr (η) must be > 0, got {self.lr}")
-        if not 0.0 <= float(self.momentum) < 1.0:
-            raise ConfigError(f"bp_momentum must be in [0, 1), got {self.momentum}")
-        if int(self.batch) < 0:
-            raise ConfigError(f"bp_batch must be >= 0 (0 = full batch), got {self.batch}")
-        if int(self.epochs) < 0:
-            raise ConfigError(f"bp_epochs must be >= 0, got {self.epochs}")
-        check_stopping("bp", self.patience, self.loss, self.time_budget)
+    optimizer: str
+    lr: float
+    momentum: float
+    batch: int
+    epochs: int
+    patience: int
+    loss: str
+    time_budget: float
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Reading ``features.h5`` (schema ``emoreact.features``) into training splits, and the metrics.
+"""Reading ``features.h5`` (``ARTEFACTS["features"]``) into training splits, and the metrics.
 
 Rows are usable when the face was ``detected`` and the AAM fit ``converged`` and the level is known;
 a usable row with a non-finite feature is a damaged input (InputError), never silently dropped.
@@ -6,6 +6,7 @@ a usable row with a non-finite feature is a damaged input (InputError), never si
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass
 
@@ -13,9 +14,9 @@ import numpy as np
 
 from ..artefacts import read_artefact
 from ..errors import ArtefactError, InputError
+from ..registry import ARTEFACTS
 
 __all__ = [
-    "FEATURES_SCHEMA",
     "BASELINES",
     "FeatureSplits",
     "Standardiser",
@@ -28,7 +29,6 @@ __all__ = [
     "evaluate",
 ]
 
-FEATURES_SCHEMA = "emoreact.features"
 _NEEDED = ("features", "level", "subject", "split", "detected", "converged")
 
 #: Per-person neutral normalisation rules ("identity normalisation", ``[train] subject_baseline``):
@@ -113,7 +113,10 @@ class FeatureSplits:
     n_rows, n_dropped : int
         Rows in the artefact, rows not usable (not detected / not converged / unknown level).
     source : str
-        Path of the artefact, or ``"arrays"``.
+        Path of the artefact, or ``"arrays"`` (named in error messages).
+    path : str or None
+        The ``features.h5`` the rows were read from (:func:`load_features`), recorded as the input
+        of the model trained on them; None for arrays.
     """
 
     X: dict
@@ -125,6 +128,7 @@ class FeatureSplits:
     n_dropped: int
     source: str = "arrays"
     baseline: dict | None = None
+    path: str | None = None
 
     def n(self, split: str) -> int:
         return int(self.y[split].shape[0])
@@ -198,7 +202,8 @@ def splits_from_arrays(features, level, subject, split, detected, converged, fea
 
 
 def load_features(path: str | os.PathLike) -> FeatureSplits:
-    """Read ``features.h5`` (CONTRACTS.md, schema ``emoreact.features`` v1) into splits.
+    """Read ``features.h5`` (``ARTEFACTS["features"]``, written by ``emoreact fit-aam``) into
+    splits.
 
     Raises
     ------
@@ -207,14 +212,15 @@ def load_features(path: str | os.PathLike) -> FeatureSplits:
     InputError
         See :func:`splits_from_arrays`.
     """
-    art = read_artefact(path, FEATURES_SCHEMA, 1, names=_NEEDED)
+    art = read_artefact(path, ARTEFACTS["features"], names=_NEEDED)
     names = art.attrs.get("feature_names")
     if names is None:
         raise ArtefactError(f"{path}: has no root attribute 'feature_names'")
     if isinstance(names, str):
         names = [names]
-    return splits_from_arrays(art["features"], art["level"], art["subject"], art["split"],
-                              art["detected"], art["converged"], list(names), source=str(path))
+    splits = splits_from_arrays(art["features"], art["level"], art["subject"], art["split"],
+                                art["detected"], art["converged"], list(names), source=str(path))
+    return dataclasses.replace(splits, path=str(path))
 
 
 # ------------------------------------------------------------------------------------- metrics

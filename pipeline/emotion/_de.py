@@ -29,8 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ._network import (Architecture, PassBuffers, check_stopping, population_forward,
-                       population_loss)
+from ._network import Architecture, PassBuffers, population_forward, population_loss
 
 #: Generations whose donors :func:`run_de` draws in one :func:`select_donors` call: the ~20 small
 #: vector operations cost as much for 32 generations as for one.
@@ -40,9 +39,10 @@ __all__ = ["DESettings", "DEResult", "binomial_crossover", "initial_population",
            "select_donors"]
 
 
-@dataclass
+@dataclass(frozen=True)
 class DESettings:
-    """DE settings (the ``de_*`` keys of ``[train]``).
+    """What :func:`run_de` reads: the ``de_*`` keys of ``[train]``, built (and checked) by
+    :attr:`~._settings.TrainSettings.de`, e.g. ``TrainSettings(de_population=20).de``.
 
     Parameters
     ----------
@@ -70,46 +70,16 @@ class DESettings:
         budget the number of generations, hence the result, depends on the machine's speed.
     """
 
-    population: int = 50
-    generations: int = 300
-    F: float = 0.5
-    CR: float = 0.9
-    dither: tuple[float, float] | None = None
-    init: tuple[float, ...] = (0.3, 1.0)
-    bound: float = 5.0
-    patience: int = 50
-    loss: str = "l1"
-    time_budget: float = 0.0
-
-    def __post_init__(self) -> None:
-        self.population = int(self.population)
-        self.generations = int(self.generations)
-        if self.population < 3:
-            raise ConfigError(f"de_population must be >= 3 (DE needs a target and two donors), "
-                              f"got {self.population}")
-        if self.generations < 0:
-            raise ConfigError(f"de_generations must be >= 0, got {self.generations}")
-        if not 0.0 < float(self.F) <= 2.0:
-            raise ConfigError(f"de_F must be in (0, 2], got {self.F}")
-        if not 0.0 <= float(self.CR) <= 1.0:
-            raise ConfigError(f"de_CR must be in [0, 1], got {self.CR}")
-        if self.dither is not None and len(self.dither) != 0:
-            lo, hi = (float(v) for v in self.dither)
-            if not 0.0 < lo <= hi <= 2.0:
-                raise ConfigError(f"de_dither must be [lo, hi] with 0 < lo <= hi <= 2, "
-                                  f"got {list(self.dither)}")
-            self.dither = (lo, hi)
-        else:
-            self.dither = None
-        self.init = tuple(float(v) for v in self.init)
-        if not self.init or any(v <= 0 for v in self.init):
-            raise ConfigError(f"de_init must be a non-empty list of positive half-widths, "
-                              f"got {list(self.init)}")
-        if float(self.bound) < 0:
-            raise ConfigError(f"de_bound must be >= 0 (0 = no box), got {self.bound}")
-        if self.bound and max(self.init) > self.bound:
-            raise ConfigError(f"de_init {list(self.init)} exceeds de_bound {self.bound}")
-        check_stopping("de", self.patience, self.loss, self.time_budget)
+    population: int
+    generations: int
+    F: float
+    CR: float
+    dither: tuple[float, float] | None
+    init: tuple[float, ...]
+    bound: float
+    patience: int
+    loss: str
+    time_budget: float
 
 
 @dataclass

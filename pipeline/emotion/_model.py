@@ -1,91 +1,41 @@
-"""The trained emotion model, its artefact ``model.h5`` (``emoreact.model`` v1), and training.
+"""The trained emotion model, its artefact ``model.h5`` (``ARTEFACTS["model"]``), and training.
 
-:func:`train_emotion` runs one method (``de``, ``backprop`` or ``hybrid``) on
-:class:`~._data.FeatureSplits` and returns an :class:`EmotionModel` with its training curve and
-held-out metrics; :func:`save_emotion_model` / :func:`load_emotion_model` store and read it.
+:func:`train_emotion` runs one method (``de``, ``backprop`` or ``hybrid``, :class:`TrainSettings`)
+on :class:`~._data.FeatureSplits` and returns a :class:`TrainedModel`: the :class:`EmotionModel`
+with its training curve and held-out metrics, which writes itself (:meth:`TrainedModel.write`,
+through :func:`save_emotion_model`); :func:`load_emotion_model` reads it back.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..artefacts import read_artefact, write_artefact
+from ..artefacts import is_current, read_artefact, write_artefact
 from ..errors import ArtefactError, ConfigError, InputError
-from ._backprop import BPSettings, run_backprop
+from ..registry import ARTEFACTS
+from ._backprop import run_backprop
 from ._data import BASELINES, FeatureSplits, Standardiser, evaluate, feature_baseline, \
     subject_baselines
-from ._de import DESettings, run_de
+from ._de import run_de
 from ._network import LEVEL_HALF, LEVEL_MID, Architecture, augment_T, forward
+from ._settings import TrainSettings
 
 __all__ = [
-    "METHODS",
-    "MODEL_SCHEMA",
     "EmotionModel",
-    "TrainSettings",
+    "TrainedModel",
     "load_emotion_model",
+    "model_file",
+    "model_is_current",
     "save_emotion_model",
-    "settings_from_config",
     "train_emotion",
 ]
-
-MODEL_SCHEMA = "emoreact.model"
-METHODS = ("de", "backprop", "hybrid")
-
-
-@dataclass
-class TrainSettings:
-    """Everything :func:`train_emotion` needs besides data: method, network shape, both trainers."""
-
-    method: str
-    hidden: tuple[int, ...]
-    activation: str
-    de: DESettings
-    bp: BPSettings
-    baseline: str = "none"  # [train] subject_baseline: "none" or "median" (identity normalisation)
-
-    def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.baseline not in BASELINES:
-            raise ConfigError(f"[train] subject_baseline must be one of {', '.join(BASELINES)}, "
-                              f"got {self.baseline!r}")
-
-
-def settings_from_config(cfg: Mapping[str, Any], method: str | None = None) -> TrainSettings:
-    """:class:`TrainSettings` from the ``[train]`` config section (see ``configs/default.toml``)."""
-    try:
-        layers = int(cfg["layers"])
-        units = cfg["units"]
-        hidden = tuple(int(u) for u in units) if isinstance(units, (list, tuple)) \
-            else (int(units),) * layers
-        if len(hidden) != layers:
-            raise ConfigError(f"[train] units lists {len(hidden)} layers but layers = {layers}")
-        if not 1 <= layers <= 4:
-            raise ConfigError(f"[train] layers must be 1..4, got {layers}")
-        if min(hidden) < 1:
-            raise ConfigError(f"[train] units must be at least 1 per hidden layer, got {units}")
-        de = DESettings(population=cfg["de_population"], generations=cfg["de_generations"],
-                        F=cfg["de_F"], CR=cfg["de_CR"], dither=tuple(cfg["de_dither"]) or None,
-                        init=tuple(cfg["de_init"]), bound=cfg["de_bound"],
-                        patience=cfg["de_patience"], loss=cfg["de_loss"],
-                        time_budget=cfg.get("time_budget", 0.0))
-        bp = BPSettings(optimizer=cfg["bp_optimizer"], lr=cfg["bp_lr"],
-                        momentum=cfg["bp_momentum"], batch=cfg["bp_batch"],
-                        epochs=cfg["bp_epochs"], patience=cfg["bp_patience"], loss=cfg["bp_loss"],
-                        time_budget=cfg.get("time_budget", 0.0))
-    except KeyError as exc:
-        raise ConfigError(f"[train] config has no key {exc.args[0]!r}") from None
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"[train] config has a value of the wrong type ({exc})") from None
-    return TrainSettings(method=method or cfg["method"], hidden=hidden,
-                         activation=cfg["activation"], de=de, bp=bp,
-                         baseline=str(cfg.get("subject_baseline", "none")))
 
 
 @dataclass
@@ -257,8 +207,9 @@ def _split_baselines(splits: FeatureSplits) -> dict:
     return dict(zip(names, np.split(B, cut)))
 
 
-def _relative(splits: FeatureSplits, rule: str) -> dict:
-    """Per split, the features the network sees before standardisation (see ``baseline``)."""
+def baseline_relative(splits: FeatureSplits, rule: str) -> dict:
+    """Per split, the features the network sees before standardisation: as stored (rule
+    ``"none"``) or relative to each subject's median (``"median"``); ``{split: (n, F)}``."""
     if rule == "none":
         return {k: splits.X[k] for k in ("train", "val", "test")}
     B = _split_baselines(splits)
@@ -266,35 +217,35 @@ def _relative(splits: FeatureSplits, rule: str) -> dict:
     return {k: splits.X[k].astype(np.float64) - B[k] for k in ("train", "val", "test")}
 
 
-def train_emotion(splits: FeatureSplits, settings: TrainSettings, rng: np.random.Generator,
+def train_emotion(*, features: FeatureSplits, settings: TrainSettings, rng: np.random.Generator,
                   callback: Callable[[str, int, float, float], None] | None = None
-                  ) -> EmotionModel:
+                  ) -> "TrainedModel":
     """Train the emotion network by DE (Equ. 15), backprop, or DE then backprop (``hybrid``).
 
     Parameters
     ----------
-    splits : FeatureSplits
+    features : FeatureSplits
+        The training rows (:func:`~._data.load_features` or :func:`~._data.splits_from_arrays`).
         The validation split drives early stopping (none when it is empty); metrics on the test
         split are the held-out ones (subject-disjoint by construction of ``dataset.h5``).
     settings : TrainSettings
+        ``method``, network shape, ``subject_baseline`` and the trainer's keys.
     rng : numpy.random.Generator
+        The only source of randomness (the CLI's stream ``"train"``): same state, same model.
     callback : callable, optional
         ``callback(phase, step, train_loss, val_mae)``, phase ``"de"`` or ``"backprop"``.
 
     Returns
     -------
-    EmotionModel
+    TrainedModel
     """
-    s = settings
+    s, splits = settings, features
     arch = Architecture(n_inputs=len(splits.feature_names), hidden=s.hidden,
                         activation=s.activation)
-    if s.method in ("backprop", "hybrid") and arch.activation == "threshold":
-        raise ConfigError(f"--method {s.method} needs a differentiable activation (tanh or "
-                          f"sigmoid); 'threshold' can only be trained by DE")
     # Identity normalisation ([train] subject_baseline): with "median" every face is read relative
     # to its person's median face, removing the per-person offset of the geometric features
     # (mouth width, brow height, ...) that identity adds as much as expression does.
-    rel = _relative(splits, s.baseline)
+    rel = baseline_relative(splits, s.subject_baseline)
     std = Standardiser.fit(rel["train"])
     Xtr, ytr = std(rel["train"]), splits.y["train"]
     has_val = splits.n("val") > 0
@@ -328,7 +279,7 @@ def train_emotion(splits: FeatureSplits, settings: TrainSettings, rng: np.random
     }
     model = EmotionModel(arch=arch, weights=np.asarray(w, dtype=np.float32), x_mean=std.mean,
                          x_std=std.std, feature_names=list(splits.feature_names),
-                         method=s.method, curve=curve, baseline=s.baseline)
+                         method=s.method, curve=curve, baseline=s.subject_baseline)
     metrics: dict[str, Any] = {"info": info}
     for name in ("train", "val", "test"):
         if splits.n(name):
@@ -340,12 +291,71 @@ def train_emotion(splits: FeatureSplits, settings: TrainSettings, rng: np.random
         else:
             metrics[name] = {"n": 0}
     model.metrics = metrics
-    return model
+    return TrainedModel(model=model, settings=s, features=splits.path)
+
+
+@dataclass
+class TrainedModel:
+    """What :func:`train_emotion` returns: the model, the settings it was trained with, and the
+    ``features.h5`` it was trained on; it writes ``model.h5`` itself.
+
+    Attributes
+    ----------
+    model : EmotionModel
+        The network with its curve, held-out ``test`` predictions and ``metrics``.
+    settings : TrainSettings
+        Stored as the artefact's config text (``[train]``).
+    features : str or None
+        The input artefact's path (recorded with its SHA-256 in the artefact's ``inputs``); None
+        when the rows came from arrays.
+    """
+
+    model: EmotionModel
+    settings: TrainSettings
+    features: str | None = None
+
+    def write(self, path: str | os.PathLike, *, seed: int | None = None) -> Path:
+        """Write ``model.h5`` at ``path`` (:func:`save_emotion_model`); ``seed`` is the run seed
+        the training stream came from (the artefact's ``seed`` attribute). Returns the path."""
+        return Path(save_emotion_model(path, self.model, config=_config(self.settings),
+                                       seed=seed, inputs=[self.features] if self.features else []))
+
+    def summary(self) -> str:
+        """One line: method, network, time and the held-out metrics."""
+        m = self.model
+        t, info = m.metrics["test"], m.metrics["info"]
+        if not t.get("n", 0):
+            return (f"{m.method} trained in {info['train_seconds']:.1f} s (no test rows: no "
+                    f"held-out metrics)")
+        return (f"{m.method} {'-'.join(map(str, m.arch.sizes))} {m.arch.activation}, subject "
+                f"baseline {m.baseline}, {info['train_seconds']:.1f} s; held-out {t['n']} faces / "
+                f"{t.get('subjects', 0)} subjects: MAE {t['mae']:.3f}, success "
+                f"{t['success']:.1f} %, 3-class {t['accuracy3']:.1f} %")
+
+
+def model_file(method: str) -> str:
+    """The default file name (under the output folder) of a model trained by ``method``:
+    ``ARTEFACTS["model"].file`` (``model.h5``, the one react reads) for DE,
+    ``model_<method>.h5`` for the others."""
+    kind = ARTEFACTS["model"]
+    return kind.file if method == "de" else f"{Path(kind.file).stem}_{method}.h5"
+
+
+def _config(settings: TrainSettings) -> dict[str, Any]:
+    """The config a model artefact stores (and :func:`model_is_current` compares)."""
+    return {"train": settings.as_config()}
+
+
+def model_is_current(path: str | os.PathLike, *, settings: TrainSettings,
+                     features: str | os.PathLike, seed: int | None) -> bool:
+    """True when ``path`` is a model trained with these settings and seed on these exact
+    ``features`` bytes (a rerun would write the same artefact)."""
+    return is_current(path, ARTEFACTS["model"], _config(settings), [features], seed)
 
 
 def save_emotion_model(path: str | os.PathLike, model: EmotionModel, *, config: Any = None,
                        seed: int | None = None, inputs=()) -> os.PathLike:
-    """Write ``model.h5`` (schema ``emoreact.model`` v1) atomically.
+    """Write ``model.h5`` (``ARTEFACTS["model"]``) atomically.
 
     Arrays: ``layers/<k>`` ``(n_out, n_in + 1)`` float32 (last column bias), ``x_mean``/``x_std``
     ``(F,)``, ``curve/{train,val,time_s,phase}``, ``test/{pred,level,subject,row}``,
@@ -365,7 +375,7 @@ def save_emotion_model(path: str | os.PathLike, model: EmotionModel, *, config: 
     if conf is not None:
         arrays["confusion3"] = np.asarray(conf, dtype=np.int64)
     return write_artefact(
-        path, MODEL_SCHEMA, arrays,
+        path, ARTEFACTS["model"], arrays,
         attrs={"feature_names": list(model.feature_names), "architecture": model.arch.to_dict(),
                "method": model.method, "metrics": model.metrics,
                "level_map": [LEVEL_MID, LEVEL_HALF], "subject_baseline": model.baseline},
@@ -386,7 +396,7 @@ def load_emotion_model(path: str | os.PathLike) -> EmotionModel:
     ArtefactError
         Missing file, wrong schema/version, or inconsistent contents.
     """
-    art = read_artefact(path, MODEL_SCHEMA, 1)
+    art = read_artefact(path, ARTEFACTS["model"])
     try:
         a = art.attrs["architecture"]
         arch = Architecture(n_inputs=int(a["n_inputs"]), hidden=tuple(a["hidden"]),

@@ -118,16 +118,6 @@ class Architecture:
                 "activation": self.activation}
 
 
-def check_stopping(prefix: str, patience, loss: str, time_budget) -> None:
-    """The settings both trainers share: early-stop patience, training loss, time budget."""
-    if int(patience) < 0:
-        raise ConfigError(f"{prefix}_patience must be >= 0, got {patience}")
-    if loss not in LOSSES:
-        raise ConfigError(f"loss must be 'l1' or 'l2', got {loss!r}")
-    if float(time_budget) < 0:
-        raise ConfigError(f"time budget must be >= 0 s, got {time_budget}")
-
-
 def _act(name: str, a: np.ndarray) -> np.ndarray:
     """Apply activation ``name`` in place to ``a`` and return it."""
     if name == "tanh":

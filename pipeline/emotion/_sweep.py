@@ -12,24 +12,32 @@ varied parameters are population and *generations* (2, 20, 200): we read the col
 
 from __future__ import annotations
 
-import dataclasses
+import json
 import os
-from collections.abc import Callable, Mapping
+import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from multiprocessing import get_context
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..artefacts import input_record
+from ..config import dumps_toml
 from ..errors import ConfigError
 from ._data import FeatureSplits
-from ._model import TrainSettings, settings_from_config, train_emotion
+from ._model import train_emotion
+from ._settings import TrainSettings
 
-__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "SWEEPS", "build_cells", "run_cells", "summarise",
-           "plot_convergence", "runs_csv",
-           "markdown_table", "csv_table"]
+__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "SWEEPS", "SWEEP_FOLDER", "SweepResult", "build_cells",
+           "csv_table", "markdown_table", "plot_convergence", "run_cells", "run_sweep", "runs_csv",
+           "summarise", "sweep_is_current"]
 
 SWEEPS = ("table1", "table2", "compare")
+#: the sweeps' folder under the run's output folder
+SWEEP_FOLDER = "train_sweep"
 
 #: Seed 000, Table 1: (hidden layers, η) -> Success (%).
 PAPER_TABLE1 = {
@@ -48,89 +56,87 @@ PAPER_TABLE2 = {
 }
 
 
-def _with(settings: TrainSettings, *, method: str | None = None, hidden=None,
-          de: dict | None = None, bp: dict | None = None) -> TrainSettings:
-    return dataclasses.replace(
-        settings, method=method or settings.method,
-        hidden=settings.hidden if hidden is None else tuple(hidden),
-        de=dataclasses.replace(settings.de, **(de or {})),
-        bp=dataclasses.replace(settings.bp, **(bp or {})))
-
-
-def build_cells(sweep: str, cfg: Mapping[str, Any], *, equal_time: dict | None = None
+def build_cells(sweep: str, settings: TrainSettings, *, equal_time: dict | None = None
                 ) -> list[dict]:
     """The cells of a sweep: ``{"key": tuple, "label": str, "settings": TrainSettings, ...}``.
 
     ``table1``: hidden layers 1–4 x η 0.1–0.4, backprop with the ``table1_*`` keys (the seed's
-    plain gradient descent on its norm-1 error), ``units`` per layer.
+    plain gradient descent on its norm-1 error), the first layer's ``units`` per layer.
     ``table2``: DE with NP 3, 10, 20, 50, 100 x generations 2, 20, 200; every other DE key from
-    ``[train]`` (early stopping off so that each cell runs its generations), plus one row beyond
+    ``settings`` (early stopping off so that each cell runs its generations), plus one row beyond
     the seed: NP ``de_population`` for ``de_generations`` generations.
     ``compare``: each method at its default settings; with ``equal_time = {"bp": s, "de": s}`` also
     DE limited to the backprop's median time and backprop (no early stop) to DE's.
     """
-    base = settings_from_config(cfg)
-    units = int(base.hidden[0])
+    base = settings
     cells: list[dict] = []
     if sweep == "table1":
+        units = int(base.hidden[0])
         for layers in (1, 2, 3, 4):
             for lr in (0.1, 0.2, 0.3, 0.4):
-                s = _with(base, method="backprop", hidden=(units,) * layers,
-                          bp={"optimizer": cfg["table1_optimizer"], "lr": lr,
-                              "momentum": float(cfg["table1_momentum"]),
-                              "batch": int(cfg["table1_batch"]),
-                              "epochs": int(cfg["table1_epochs"]), "loss": cfg["table1_loss"]})
+                s = base.replace(method="backprop", layers=layers, units=units,
+                                 bp_optimizer=base.table1_optimizer, bp_lr=lr,
+                                 bp_momentum=float(base.table1_momentum),
+                                 bp_batch=int(base.table1_batch),
+                                 bp_epochs=int(base.table1_epochs), bp_loss=base.table1_loss)
                 cells.append({"key": (layers, lr), "label": f"{layers} layers, η {lr}",
                               "settings": s, "paper": PAPER_TABLE1[(layers, lr)], "mark": ""})
     elif sweep == "table2":
         for pop in (3, 10, 20, 50, 100):
             for gens in (2, 20, 200):
-                s = _with(base, method="de",
-                          de={"population": pop, "generations": gens, "patience": 0})
+                s = base.replace(method="de", de_population=pop, de_generations=gens,
+                                 de_patience=0)
                 cells.append({"key": (pop, gens), "label": f"NP {pop}, {gens} generations",
                               "settings": s, "paper": PAPER_TABLE2[(pop, gens)],
                               "mark": "†" if pop < 4 else ""})
         # Beyond the seed: the default population run for [train] de_generations, to show where
         # the seed's 200 generations sit on the convergence curve (Fig. 19).
-        long_g = int(base.de.generations)
+        long_g, pop = base.de.generations, base.de.population
         if long_g > 200:
-            s = _with(base, method="de", de={"generations": long_g, "patience": 0})
-            cells.append({"key": (int(base.de.population), long_g),
-                          "label": f"NP {base.de.population}, {long_g} generations (not in seed)",
+            s = base.replace(method="de", de_generations=long_g, de_patience=0)
+            cells.append({"key": (pop, long_g),
+                          "label": f"NP {pop}, {long_g} generations (not in seed)",
                           "settings": s, "paper": None, "mark": ""})
     elif sweep == "compare":
         for method in ("de", "backprop", "hybrid"):
             cells.append({"key": (method, "default"), "label": f"{method} (defaults)",
-                          "settings": _with(base, method=method), "paper": None, "mark": ""})
+                          "settings": base.replace(method=method), "paper": None, "mark": ""})
         if equal_time:
             cells.append({"key": ("de", "bp-time"),
                           "label": f"de in backprop's time ({equal_time['bp']:.2f} s)",
-                          "settings": _with(base, method="de", de={
-                              "generations": 10**7, "patience": 0,
-                              "time_budget": float(equal_time["bp"])}),
+                          "settings": base.replace(method="de", de_generations=10**7,
+                                                   de_patience=0,
+                                                   time_budget=float(equal_time["bp"])),
                           "paper": None, "mark": ""})
             cells.append({"key": ("backprop", "de-time"),
                           "label": f"backprop in DE's time ({equal_time['de']:.2f} s)",
-                          "settings": _with(base, method="backprop", bp={
-                              "epochs": 10**7, "patience": 0,
-                              "time_budget": float(equal_time["de"])}),
+                          "settings": base.replace(method="backprop", bp_epochs=10**7,
+                                                   bp_patience=0,
+                                                   time_budget=float(equal_time["de"])),
                           "paper": None, "mark": ""})
     else:
         raise ConfigError(f"--sweep must be one of {', '.join(SWEEPS)}, got {sweep!r}")
     return cells
 
 
-_SPLITS: FeatureSplits | None = None
+#: a worker process's training rows, sent once by the pool's initializer (not with every task)
+_WORKER_SPLITS: FeatureSplits | None = None
 
 
 def _init_worker(splits: FeatureSplits) -> None:
-    global _SPLITS
-    _SPLITS = splits
+    global _WORKER_SPLITS
+    _WORKER_SPLITS = splits
 
 
-def _run_one(task: tuple[int, int, TrainSettings, int]) -> dict:
+def _run_in_worker(task: tuple[int, int, TrainSettings, int]) -> dict:
+    return _run_one(_WORKER_SPLITS, task)
+
+
+def _run_one(splits: FeatureSplits, task: tuple[int, int, TrainSettings, int]) -> dict:
+    """One (cell, seed) run: the cell's settings trained from ``default_rng(seed)``."""
     cell, rep, settings, seed = task
-    model = train_emotion(_SPLITS, settings, np.random.default_rng(seed))
+    model = train_emotion(features=splits, settings=settings,
+                          rng=np.random.default_rng(seed)).model
     test = model.metrics["test"]
     return {"cell": cell, "rep": rep, "seed": seed, "mae": test.get("mae", np.nan),
             "success": test.get("success", np.nan), "accuracy3": test.get("accuracy3", np.nan),
@@ -164,6 +170,8 @@ def run_cells(splits: FeatureSplits, cells: list[dict], n_seeds: int, rng: np.ra
         raise ConfigError(f"sweep needs at least one seed per cell, got {n_seeds}")
     if workers < 1:
         raise ConfigError(f"sweep_workers must be >= 1, got {workers}")
+    # Drawn here, in the parent: a worker gets its seed with the task, so the results do not
+    # depend on the number of workers or on which worker runs what.
     seeds = [int(s) for s in rng.integers(0, 2**62, size=n_seeds)]
     tasks = [(c, r, cell["settings"], seeds[r]) for c, cell in enumerate(cells)
              for r in range(n_seeds)]
@@ -173,16 +181,15 @@ def run_cells(splits: FeatureSplits, cells: list[dict], n_seeds: int, rng: np.ra
     results: list[dict | None] = [None] * len(tasks)
     wrap = progress or (lambda it, total: it)
     if workers == 1:
-        _init_worker(splits)
         for i in wrap(order, len(tasks)):
-            results[i] = _run_one(tasks[i])
+            results[i] = _run_one(splits, tasks[i])
         return results  # type: ignore[return-value]
     # Spawned workers import numpy afresh: single-threaded BLAS must be set before that import.
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                              initializer=_init_worker, initargs=(splits,)) as pool:
-        futures = {pool.submit(_run_one, tasks[i]): i for i in order}
+        futures = {pool.submit(_run_in_worker, tasks[i]): i for i in order}
         for fut in wrap(as_completed(futures), len(tasks)):
             results[futures[fut]] = fut.result()
     return results  # type: ignore[return-value]
@@ -207,6 +214,167 @@ def summarise(cells: list[dict], results: list[dict]) -> list[dict]:
             row[f"{m}_std"] = float(np.std(v, ddof=1)) if v.size > 1 else 0.0
         rows.append(row)
     return rows
+
+
+def run_sweep(*, features: FeatureSplits, sweep: str, settings: TrainSettings,
+              rng: np.random.Generator, extra_rng: np.random.Generator | None = None,
+              seeds: int | None = None, workers: int | None = None,
+              progress: Callable[[Any, int], Any] | None = None) -> "SweepResult":
+    """Run sweep ``sweep`` (Table 1, Table 2 / Fig. 19, or the trainer comparison) on ``features``.
+
+    Parameters
+    ----------
+    features : FeatureSplits
+        Needs test rows: every cell is scored on the held-out subjects.
+    sweep : {"table1", "table2", "compare"}
+    settings : TrainSettings
+        The base of every cell (:func:`build_cells`).
+    rng : numpy.random.Generator
+        Draws the run seeds shared by every cell (the CLI's stream ``"train.sweep.<sweep>"``).
+    extra_rng : numpy.random.Generator, optional
+        ``compare`` only: draws the seeds of the equal-wall-clock cells, which are built from the
+        first cells' median times (the CLI's ``"train.sweep.compare.extra"``; default ``rng``).
+    seeds : int, optional
+        Seeds per cell, >= 1 (default ``settings.sweep_seeds``).
+    workers : int, optional
+        Worker processes (default ``settings.sweep_workers``).
+    progress : callable, optional
+        ``progress(iterable, total)`` wrapping the completion loop (e.g. a tqdm bar).
+
+    Returns
+    -------
+    SweepResult
+    """
+    n_seeds = _n_seeds(settings, seeds)
+    if features.n("test") == 0:
+        raise ConfigError(f"{features.source}: no test rows, a sweep has nothing to measure on")
+    workers = int(settings.sweep_workers if workers is None else workers)
+    t0 = time.perf_counter()
+    cells = build_cells(sweep, settings)
+    results = run_cells(features, cells, n_seeds, rng, workers=workers, progress=progress)
+    if sweep == "compare":
+        rows = summarise(cells, results)
+        med = {r["key"][0]: float(np.median([x["seconds"] for x in results
+                                             if x["cell"] == i])) for i, r in enumerate(rows)}
+        extra = build_cells(sweep, settings,
+                            equal_time={"bp": med["backprop"], "de": med["de"]})[3:]
+        more = run_cells(features, extra, n_seeds, rng if extra_rng is None else extra_rng,
+                         workers=workers, progress=progress)
+        for r in more:
+            r["cell"] += len(cells)
+        cells, results = cells + extra, results + more
+    return SweepResult(sweep=sweep, settings=settings, seeds=n_seeds, cells=cells,
+                       results=results, rows=summarise(cells, results), features=features.path,
+                       n_split={k: features.n(k) for k in ("train", "val", "test")},
+                       seconds=time.perf_counter() - t0)
+
+
+def _n_seeds(settings: TrainSettings, seeds: int | None) -> int:
+    n = settings.sweep_seeds if seeds is None else seeds  # the former validated integral
+    if isinstance(n, bool) or not isinstance(n, (int, float)) or n < 1 or n != int(n):
+        raise ConfigError(f"a sweep needs at least one seed per cell (--seeds), got {n!r}")
+    return int(n)
+
+
+def _stamp(settings: TrainSettings, features: str | os.PathLike | None, seed: int | None,
+           seeds: int) -> dict:
+    """What a sweep's results depend on: a rerun with the same stamp would write the same tables
+    (up to wall-clock times)."""
+    path = Path(features) if features else None
+    return {"features_sha256": input_record(path)["sha256"] if path and path.is_file() else "",
+            "config": dumps_toml({"train": settings.as_config()}), "seed": seed, "seeds": seeds}
+
+
+def sweep_is_current(folder: str | os.PathLike, *, sweep: str, settings: TrainSettings,
+                     features: str | os.PathLike, seed: int | None,
+                     seeds: int | None = None) -> bool:
+    """True when ``folder`` holds sweep ``sweep``'s tables from the same features, settings, seed
+    and seeds per cell (its ``<sweep>.json`` stamp, written last by :meth:`SweepResult.write`)."""
+    folder, features = Path(folder), Path(features)
+    done = folder / f"{sweep}.json"
+    if not (done.is_file() and features.is_file()):
+        return False
+    try:
+        old = json.loads(done.read_text(encoding="utf-8")).get("stamp")
+    except (OSError, ValueError):
+        return False
+    return old == _stamp(settings, features, seed, _n_seeds(settings, seeds)) and \
+        all((folder / f"{sweep}.{e}").is_file() for e in ("csv", "md"))
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` returns; writes its tables itself (:meth:`write`).
+
+    Attributes
+    ----------
+    sweep : str
+    settings : TrainSettings
+        The base settings of the cells.
+    seeds : int
+        Seeds per cell.
+    cells : list of dict
+        :func:`build_cells`' cells (with ``compare``'s equal-time cells appended).
+    results : list of dict
+        One per (cell, seed) run (:func:`run_cells`).
+    rows : list of dict
+        Per cell means and stds over seeds (:func:`summarise`).
+    features : str or None
+        The ``features.h5`` the sweep ran on (None for arrays).
+    n_split : dict of str to int
+        Usable train / val / test rows.
+    seconds : float
+        Wall-clock time of the whole sweep.
+    """
+
+    sweep: str
+    settings: TrainSettings
+    seeds: int
+    cells: list
+    results: list
+    rows: list
+    features: str | None = None
+    n_split: dict | None = None
+    seconds: float = 0.0
+
+    @property
+    def files(self) -> list[str]:
+        """The files :meth:`write` makes (besides the ``<sweep>.json`` stamp)."""
+        names = [f"{self.sweep}.csv", f"{self.sweep}.md", f"{self.sweep}_runs.csv"]
+        return names + (["fig19_de_convergence.png"] if self.sweep == "table2" else [])
+
+    def write(self, folder: str | os.PathLike, *, seed: int | None = None) -> Path:
+        """Write the tables (CSV, Markdown, per-run CSV; Fig. 19 for ``table2``) into ``folder``,
+        then ``<sweep>.json`` with the rows and the stamp :func:`sweep_is_current` compares
+        (``seed``: the run seed the streams came from). Returns ``folder``."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        sweep, rows = self.sweep, self.rows
+        (folder / f"{sweep}.csv").write_text(csv_table(sweep, rows), encoding="utf-8")
+        (folder / f"{sweep}.md").write_text(markdown_table(sweep, rows), encoding="utf-8")
+        (folder / f"{sweep}_runs.csv").write_text(runs_csv(sweep, self.cells, self.results),
+                                                  encoding="utf-8")
+        if sweep == "table2":
+            plot_convergence(self.cells, self.results, folder / "fig19_de_convergence.png")
+        # Written last: its stamp marks the sweep complete (a rerun with the same inputs skips it).
+        n = self.n_split or {}
+        tmp = folder / f"{sweep}.json.partial"
+        tmp.write_text(json.dumps(
+            {"sweep": sweep, "seeds": self.seeds, "features": str(self.features or ""),
+             "stamp": _stamp(self.settings, self.features, seed, self.seeds),
+             "n_train": n.get("train"), "n_val": n.get("val"), "n_test": n.get("test"),
+             "rows": [{k: (list(v) if isinstance(v, tuple) else v) for k, v in r.items()}
+                      for r in rows]}, indent=1), encoding="utf-8")
+        tmp.replace(folder / f"{sweep}.json")
+        return folder
+
+    def summary(self) -> str:
+        """One line: the files, cells x seeds, time, and the best cell."""
+        best = max(self.rows, key=lambda r: r["success_mean"])
+        return (f"{', '.join(self.files)} ({len(self.cells)} cells x {self.seeds} seeds, "
+                f"{self.seconds:.0f} s); best {best['label']}: success "
+                f"{best['success_mean']:.1f} ± {best['success_std']:.1f} %, MAE "
+                f"{best['mae_mean']:.3f}")
 
 
 def _key_columns(sweep: str) -> list[str]:

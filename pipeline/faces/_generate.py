@@ -12,58 +12,22 @@ disgusted, fearful and surprised.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from typing import Any
 
 import numpy as np
 
-from ..dataset import EXPRESSIONS, FaceDataset, subject_split
+from ..dataset import EXPRESSIONS, FaceDataset, Provenance, subject_split
 from ..errors import ConfigError
 from ._expression import OTHER_EXPRESSIONS, apply_controls, expression_controls, level_controls
 from ._render import Identity, Scene, draw_background, make_identity, project, render_face
-from ._shape import load_shape_model
+from ._settings import PrepareSettings
+from ._shape import load_shape_model, shape_modes_path
 
-__all__ = ["DEFAULTS", "level_label", "render_dataset", "sample_scene", "expression_landmarks",
-           "level_landmarks", "face_box", "render_one"]
+__all__ = ["level_label", "render_dataset", "synthetic_provenance", "sample_scene",
+           "expression_landmarks", "level_landmarks", "face_box", "render_one"]
 
-#: Generator settings used when a key is missing from the ``[prepare]`` section.
-DEFAULTS: dict[str, Any] = {
-    "subjects": 40,
-    "images_per_subject": 30,
-    "image_size": 128,
-    "color": False,
-    "other_fraction": 0.25,
-    "split": [0.7, 0.1, 0.2],
-    "glasses_fraction": 0.15,
-    "sunglasses_fraction": 0.1,
-    "max_pose_deg": 15.0,
-    "pose_sd_deg": 6.0,
-    "iod_fraction": 0.22,
-    "scale_jitter": 0.08,
-    "shift_jitter": 0.04,
-    "clutter": 8,
-    "blur_max": 1.2,
-    "noise_max": 6.0,
-    "light_strength_max": 0.6,
-    "speech_fraction": 0.3,
-    "speech_max": 0.15,
-}
-
-
-def _cfg(cfg: dict | None) -> dict[str, Any]:
-    out = dict(DEFAULTS)
-    out.update({k: v for k, v in (cfg or {}).items() if k in DEFAULTS})
-    if int(out["subjects"]) < 1 or int(out["images_per_subject"]) < 1:
-        raise ConfigError("prepare: subjects and images_per_subject must be at least 1")
-    if not 32 <= int(out["image_size"]) <= 1024:
-        raise ConfigError(f"prepare: image_size must be 32..1024, got {out['image_size']}")
-    if not 0.0 <= float(out["other_fraction"]) <= 1.0:
-        raise ConfigError(f"prepare: other_fraction must be in [0, 1], got {out['other_fraction']}")
-    if not 0.0 <= float(out["speech_fraction"]) <= 1.0 or not 0.0 <= float(out["speech_max"]) <= 0.4:
-        raise ConfigError(f"prepare: speech_fraction must be in [0, 1] and speech_max in [0, 0.4], "
-                          f"got {out['speech_fraction']}, {out['speech_max']}")
-    if not 0.0 <= float(out["max_pose_deg"]) <= 45.0:
-        raise ConfigError(f"prepare: max_pose_deg must be in [0, 45], got {out['max_pose_deg']}")
-    return out
+#: the frame of :func:`expression_landmarks` and :func:`level_landmarks`: the data set's default
+#: inter-ocular distance / image size
+_SEQUENCE_IOD_FRACTION = PrepareSettings.iod_fraction
 
 
 def level_label(level: np.ndarray) -> np.ndarray:
@@ -74,23 +38,41 @@ def level_label(level: np.ndarray) -> np.ndarray:
                              EXPRESSIONS.index("neutral"))).astype(np.int8)
 
 
-def sample_scene(rng: np.random.Generator, cfg: dict, size: tuple[int, int],
+def sample_scene(rng: np.random.Generator, settings: PrepareSettings, size: tuple[int, int],
                  iod: float | None = None) -> Scene:
-    """Random per-image conditions (pose, placement, light, blur, noise, sunglasses)."""
+    """Random per-image conditions (pose, placement, light, blur, noise, sunglasses).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    settings : PrepareSettings
+        Its scene keys (``max_pose_deg``, ``pose_sd_deg``, ``iod_fraction``, ``scale_jitter``,
+        ``shift_jitter``, ``light_strength_max``, ``blur_max``, ``noise_max``,
+        ``sunglasses_fraction``).
+    size : (int, int)
+        Image (height, width), px.
+    iod : float, optional
+        Base inter-ocular distance, px (default ``iod_fraction`` x the smaller side); the face
+        size is this x U(1 - scale_jitter, 1 + scale_jitter).
+
+    Returns
+    -------
+    Scene
+    """
     h, w = size
-    m, sd = float(cfg["max_pose_deg"]), float(cfg["pose_sd_deg"])
+    m, sd = float(settings.max_pose_deg), float(settings.pose_sd_deg)
     # in-plane roll a little narrower than yaw/pitch: people hold their heads upright
     pose = np.clip(rng.normal(0.0, 1.0, 3) * np.array([sd, sd, 0.75 * sd]), -m, m)
-    base = float(cfg["iod_fraction"]) * min(h, w) if iod is None else iod
-    sj, tj = float(cfg["scale_jitter"]), float(cfg["shift_jitter"])
+    base = float(settings.iod_fraction) * min(h, w) if iod is None else iod
+    sj, tj = float(settings.scale_jitter), float(settings.shift_jitter)
     centre = np.array([w / 2, h / 2 + 0.03 * h]) + rng.uniform(-tj, tj, 2) * min(h, w)
     light = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.7, 0.1), 1.0])  # mostly from above
     return Scene(pose=pose, centre=centre, iod=base * rng.uniform(1 - sj, 1 + sj),
                  light=light / np.linalg.norm(light),
-                 light_strength=rng.uniform(0.0, float(cfg["light_strength_max"])),
-                 ambient=rng.uniform(0.85, 1.1), blur=rng.uniform(0.2, float(cfg["blur_max"])),
-                 noise=rng.uniform(0.5, float(cfg["noise_max"])),
-                 sunglasses=bool(rng.uniform() < float(cfg["sunglasses_fraction"])),
+                 light_strength=rng.uniform(0.0, float(settings.light_strength_max)),
+                 ambient=rng.uniform(0.85, 1.1), blur=rng.uniform(0.2, float(settings.blur_max)),
+                 noise=rng.uniform(0.5, float(settings.noise_max)),
+                 sunglasses=bool(rng.uniform() < float(settings.sunglasses_fraction)),
                  gaze=rng.uniform(-0.03, 0.03, 2))
 
 
@@ -135,31 +117,46 @@ def render_one(ident: Identity, expression: str | None, value: float, scene: Sce
                        happy=happy)
 
 
-def render_dataset(cfg: dict | None, rng: np.random.Generator,
+def synthetic_provenance(settings: PrepareSettings) -> Provenance:
+    """What the synthetic data set is made from: the ``[prepare]`` keys it depends on
+    (:meth:`PrepareSettings.dataset_section`) and the shipped identity shape modes (rebuilt modes
+    make it stale)."""
+    return Provenance(config={"prepare": settings.dataset_section()},
+                      inputs=(shape_modes_path(),))
+
+
+def render_dataset(*, settings: PrepareSettings, rng: np.random.Generator,
                    progress: Callable[..., Iterable] | None = None) -> FaceDataset:
-    """Render the synthetic face data set.
+    """Render the synthetic face data set (``emoreact prepare``).
 
     Parameters
     ----------
-    cfg : dict
-        The ``[prepare]`` section (missing keys take :data:`DEFAULTS`).
+    settings : PrepareSettings
+        ``subjects`` x ``images_per_subject`` faces of ``image_size`` px (32..1024), the mix
+        (module docstring), scene and speech keys; ``augment`` must be 0.
     rng : numpy.random.Generator
-        The one source of randomness: subject seeds and the split come from it; each subject's
-        images come from a stream keyed by its seed, so a person looks the same whatever the
-        number of subjects.
+        The one source of randomness (stream ``"prepare.faces"``): subject seeds and the split
+        come from it; each subject's images come from a stream keyed by its seed, so a person
+        looks the same whatever the number of subjects.
     progress : callable, optional
-        ``progress(iterable, total=..., desc=..., unit=...)`` wrapper (e.g. ``RunContext.progress``).
+        ``progress(iterable, total=..., desc=..., unit=...)`` (e.g. ``RunContext.progress``).
 
     Returns
     -------
     FaceDataset
         ``n = subjects * images_per_subject`` rows; landmarks ``(n, 68, 2)`` exact; level NaN for
-        the non-continuum classes; the face box is the landmarks' bounding box.
+        the non-continuum classes; the face box is the landmarks' bounding box; its provenance is
+        :func:`synthetic_provenance` (``.write(path, seed=...)`` stores it).
+
+    Raises
+    ------
+    ConfigError
+        Settings synthetic faces cannot honour (:meth:`PrepareSettings.check_source`).
     """
-    cfg = _cfg(cfg)
-    n_sub, per = int(cfg["subjects"]), int(cfg["images_per_subject"])
-    size = (int(cfg["image_size"]),) * 2
-    color = bool(cfg["color"])
+    settings.check_source(None)
+    n_sub, per = int(settings.subjects), int(settings.images_per_subject)
+    size = (int(settings.image_size),) * 2
+    color = bool(settings.color)
     model = load_shape_model()
     seeds = rng.integers(0, 2**31 - 1, size=n_sub)
     n = n_sub * per
@@ -175,21 +172,22 @@ def render_dataset(cfg: dict | None, rng: np.random.Generator,
     if progress is not None:
         it = progress(it, total=n_sub, desc="prepare", unit="subject")
     for s in it:
-        ident = make_identity(int(seeds[s]), model, float(cfg["glasses_fraction"]))
+        ident = make_identity(int(seeds[s]), model, float(settings.glasses_fraction))
         srng = np.random.default_rng([int(seeds[s]), 1])
         # speech: real people talk while they feel, so a share of the faces have the mouth open
         # by an amount unrelated to the level (else a network learns "open mouth = happy", the
         # synthetic faces' only reason to open it, and reads every talker as happy); drawn from a
         # stream of its own so every other draw is unchanged
         speech_rng = np.random.default_rng([int(seeds[s]), 2])
-        talk = speech_rng.random(per) < float(cfg["speech_fraction"])
-        jaw = np.where(talk, speech_rng.uniform(0.0, float(cfg["speech_max"]), per), 0.0)
+        talk = speech_rng.random(per) < float(settings.speech_fraction)
+        jaw = np.where(talk, speech_rng.uniform(0.0, float(settings.speech_max), per), 0.0)
         # the viseme's lip spread/rounding, up to half the jaw range either way
-        spread = np.where(talk, speech_rng.uniform(-0.5, 0.5, per) * float(cfg["speech_max"]), 0.0)
-        for j, (expr, value) in enumerate(_plan(per, srng, float(cfg["other_fraction"]))):
+        spread = np.where(talk, speech_rng.uniform(-0.5, 0.5, per) * float(settings.speech_max),
+                          0.0)
+        for j, (expr, value) in enumerate(_plan(per, srng, float(settings.other_fraction))):
             i = s * per + j
-            scene = sample_scene(srng, cfg, size)
-            bg = draw_background(*size, srng, int(cfg["clutter"]), color)
+            scene = sample_scene(srng, settings, size)
+            bg = draw_background(*size, srng, int(settings.clutter), color)
             images[i], lms[i] = render_one(ident, expr, value, scene, size, bg, srng, color,
                                            speech=(float(jaw[j]), float(spread[j])))
             if expr is None:
@@ -200,15 +198,16 @@ def render_dataset(cfg: dict | None, rng: np.random.Generator,
             pose[i] = scene.pose
             glasses[i] = 2 if scene.sunglasses else ident.glasses
             names.append(f"synthetic/s{s:03d}/{j:03d}")
-    split = subject_split(subject, rng, tuple(float(f) for f in cfg["split"]))
+    split = subject_split(subject, rng, tuple(float(f) for f in settings.split))
     return FaceDataset(
         images=images, landmarks=lms, has_landmarks=np.ones(n, bool), level=level, label=label,
         subject=subject, split=split, pose=pose, glasses=glasses, box=face_box(lms),
         names=np.array(names), markup="ibug68", source="synthetic",
-        attrs={"generator": "emoreact.pipeline.faces", "subject_seeds": seeds.tolist(),
+        attrs={"generator": __package__, "subject_seeds": seeds.tolist(),
                "box": "landmark bounding box", "level_nan": "non-continuum classes",
-               "mix": {"other_fraction": float(cfg["other_fraction"]),
+               "mix": {"other_fraction": float(settings.other_fraction),
                        "others": list(OTHER_EXPRESSIONS)}},
+        provenance=synthetic_provenance(settings),
     )
 
 
@@ -217,7 +216,7 @@ def _sequence(controls: dict[str, np.ndarray], ident: Identity, rng: np.random.G
     model = load_shape_model()
     t = len(next(iter(controls.values())))
     out = np.empty((t, 68, 2), np.float32)
-    iod = DEFAULTS["iod_fraction"] * image_size
+    iod = _SEQUENCE_IOD_FRACTION * image_size
     for i in range(t):
         shape = apply_controls(ident.neutral, {k: float(v[i]) for k, v in controls.items()},
                                ident.expressiveness.asymmetry)
@@ -231,8 +230,8 @@ def _sequence(controls: dict[str, np.ndarray], ident: Identity, rng: np.random.G
 
 
 def expression_landmarks(expression: str, intensity: np.ndarray, rng: np.random.Generator,
-                         subject_seed: int = 0, image_size: int = 128, jitter: float = 0.0,
-                         pose: np.ndarray | None = None) -> np.ndarray:
+                         subject_seed: int = 0, image_size: int = PrepareSettings.image_size,
+                         jitter: float = 0.0, pose: np.ndarray | None = None) -> np.ndarray:
     """68-point landmark sequence of one person showing one expression (no rendering).
 
     Parameters
@@ -247,7 +246,8 @@ def expression_landmarks(expression: str, intensity: np.ndarray, rng: np.random.
     subject_seed : int
         The person (same as the data set's ``attrs["subject_seeds"]`` entries).
     image_size : int
-        Frontal face centred in a square of this size, IOD = 0.22 * image_size.
+        Frontal face centred in a square of this size (default ``[prepare] image_size``'s), IOD
+        = 0.22 * image_size (``[prepare] iod_fraction``'s default).
     jitter : float
         Per-point Gaussian noise, IOD units (default none).
     pose : ndarray, shape (T, 3), optional
@@ -267,7 +267,7 @@ def expression_landmarks(expression: str, intensity: np.ndarray, rng: np.random.
 
 
 def level_landmarks(levels: np.ndarray, rng: np.random.Generator, subject_seed: int = 0,
-                    image_size: int = 128, jitter: float = 0.0,
+                    image_size: int = PrepareSettings.image_size, jitter: float = 0.0,
                     pose: np.ndarray | None = None) -> np.ndarray:
     """68-point landmark sequence of one person following emotion levels (no rendering).
 

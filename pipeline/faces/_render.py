@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from ._expression import Expressiveness, sanitize
+from ._settings import PrepareSettings
 from ._shape import (EYE_L, EYE_R, LIP_INNER, LIP_OUTER, ShapeModel, load_shape_model,
                      rotation_matrix)
 
@@ -126,9 +127,10 @@ def neutral_shape(b: np.ndarray, model: ShapeModel, eye_spacing: float = 1.0,
     return sanitize(s)
 
 
-def make_identity(seed: int, model: ShapeModel | None = None, glasses_fraction: float = 0.15
-                  ) -> Identity:
-    """The person with this seed (same seed -> same person, whatever else is rendered)."""
+def make_identity(seed: int, model: ShapeModel | None = None,
+                  glasses_fraction: float = PrepareSettings.glasses_fraction) -> Identity:
+    """The person with this seed (same seed -> same person, whatever else is rendered); wears
+    glasses with probability ``glasses_fraction`` (default ``[prepare] glasses_fraction``'s)."""
     model = model or load_shape_model()
     rng = np.random.default_rng([int(seed), 0x1D])
     k = model.n_modes

@@ -1,120 +1,169 @@
-"""A synthetic video of one person whose emotion level follows a schedule, with its truth."""
+"""A synthetic video of one person whose emotion level follows a schedule, with its truth.
+
+:func:`render_video` renders the mp4 (``emoreact prepare video OUT.mp4``) and returns a
+:class:`SyntheticVideo` holding the per-frame truth, which :meth:`SyntheticVideo.write` stores
+beside the video (``OUT.h5``, registry kind ``ARTEFACTS["video_truth"]``).
+"""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
-from ..artefacts import write_artefact
-from ..errors import ConfigError, InputError
-from ._generate import DEFAULTS, face_box, level_label, render_one, sample_scene
+from ..artefacts import read_header, write_artefact
+from ..dataset import Provenance
+from ..errors import ArtefactError, ConfigError, InputError
+from ..registry import ARTEFACTS
+from ._generate import face_box, level_label, render_one, sample_scene
 from ._render import draw_background, make_identity
+from ._schedule import level_schedule, parse_schedule
+from ._settings import PrepareSettings
+from ._shape import shape_modes_path
 
-__all__ = ["VIDEO_DEFAULTS", "parse_schedule", "level_schedule", "render_video", "TRUTH_SCHEMA"]
+__all__ = ["SyntheticVideo", "render_video", "video_provenance", "video_truth_path"]
 
-TRUTH_SCHEMA = "emoreact.video_truth"
-
-#: neutral -> very sad -> neutral -> very happy -> neutral, with holds (time s : level)
-DEFAULT_SCHEDULE = "0:3, 1:3, 2.5:1, 3.5:1, 5:3, 6:3, 7.5:5, 8.5:5, 10:3, 11:3"
-
-VIDEO_DEFAULTS: dict[str, Any] = {
-    "video_width": 320,
-    "video_height": 240,
-    "video_fps": 25.0,
-    "video_schedule": DEFAULT_SCHEDULE,
-    "video_motion_deg": 4.0,
-    "video_iod_fraction": 0.17,
-    "video_color": True,
-}
+TRUTH = ARTEFACTS["video_truth"]
 
 
-def parse_schedule(text: str | list) -> np.ndarray:
-    """Parse ``"t0:level0, t1:level1, ..."`` (seconds, levels 1..5) into an (m, 2) array.
+def video_provenance(settings: PrepareSettings) -> Provenance:
+    """What the synthetic video is made from: the ``[prepare]`` keys it depends on
+    (:meth:`PrepareSettings.video_section`) and the shipped identity shape modes."""
+    return Provenance(config={"prepare": settings.video_section()}, inputs=(shape_modes_path(),))
 
-    Times must start at 0 and increase strictly; at least two keyframes.
+
+def video_truth_path(video: str | os.PathLike) -> Path:
+    """The truth artefact beside ``video`` (same name, ``.h5``), checked to be writable.
+
+    Raises
+    ------
+    ConfigError
+        ``video`` itself ends in ``.h5``.
+    InputError
+        A file of that name exists and is not a video truth (never replace another stage's
+        artefact, e.g. for OUTPUT ``dataset.mp4``).
     """
-    if isinstance(text, (list, tuple, np.ndarray)):
-        pairs = np.asarray(text, dtype=float)
-    else:
+    path = Path(video)
+    if path.suffix.lower() == ".h5":
+        raise ConfigError(f"{path}: OUTPUT names the video (e.g. .mp4); its truth is written "
+                          "beside it as .h5")
+    truth = path.with_suffix(".h5")
+    if truth.is_file():
         try:
-            pairs = np.array([[float(v) for v in item.split(":")] for item in str(text).split(",")
-                              if item.strip()])
-        except ValueError:
-            raise ConfigError(f"schedule {text!r}: expected 'time:level, time:level, ...'") from None
-    if pairs.ndim != 2 or pairs.shape[1] != 2 or len(pairs) < 2:
-        raise ConfigError(f"schedule {text!r}: need at least two 'time:level' keyframes")
-    t, lv = pairs[:, 0], pairs[:, 1]
-    if not np.isfinite(pairs).all() or t[0] != 0 or (np.diff(t) <= 0).any():
-        raise ConfigError(f"schedule {text!r}: times must start at 0 and increase")
-    if lv.min() < 1 or lv.max() > 5:
-        raise ConfigError(f"schedule {text!r}: levels must lie in [1, 5]")
-    return pairs
+            found = read_header(truth)["schema"]
+        except ArtefactError as exc:
+            found = str(exc)
+        if found != TRUTH.schema:
+            raise InputError(f"{truth}: the truth file of {path.name} would replace it, but it "
+                             f"is not a video truth ({found}); choose another OUTPUT name")
+    return truth
 
 
-def level_schedule(schedule: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame times and levels: shape-preserving (PCHIP) interpolation through the keyframes,
-    so levels never overshoot a keyframe (holds stay flat, ramps are smooth)."""
-    n = int(np.floor(schedule[-1, 0] * fps + 1e-9)) + 1
-    t = np.arange(n) / fps
-    lv = PchipInterpolator(schedule[:, 0], schedule[:, 1])(t)
-    return t, np.clip(lv, 1.0, 5.0)
+@dataclass
+class SyntheticVideo:
+    """A rendered synthetic video (the mp4 at :attr:`path`) and its per-frame truth.
+
+    Attributes
+    ----------
+    path : Path
+        The mp4 (codec 'mp4v').
+    time : ndarray, shape (T,), float
+        Frame times, s.
+    level : ndarray, shape (T,), float
+        The person's emotion level 1..5 per frame.
+    landmarks : ndarray, shape (T, 68, 2), float32
+        Exact iBUG landmarks, px.
+    pose : ndarray, shape (T, 3), float32
+        Yaw, pitch, roll, deg.
+    fps : float
+    width, height : int
+        Frame size, px.
+    subject_seed : int
+        The person (as in :func:`~._render.make_identity`).
+    schedule : ndarray, shape (m, 2)
+        The keyframes (time s, level).
+    provenance : Provenance
+        What :meth:`write` records (:func:`video_provenance`).
+    """
+
+    path: Path
+    time: np.ndarray
+    level: np.ndarray
+    landmarks: np.ndarray
+    pose: np.ndarray
+    fps: float
+    width: int
+    height: int
+    subject_seed: int
+    schedule: np.ndarray
+    provenance: Provenance = field(default_factory=Provenance)
+
+    @property
+    def n_frames(self) -> int:
+        return int(len(self.time))
+
+    def summary(self) -> str:
+        """One line: frames, frame rate, level range."""
+        return (f"{self.n_frames} frames at {self.fps:g} fps, "
+                f"levels {self.level.min():.1f}..{self.level.max():.1f}")
+
+    def write(self, truth: str | os.PathLike | None = None, *, seed: int | None = None) -> Path:
+        """Write the truth artefact (default :attr:`path` with ``.h5``): ``time`` (T,) s,
+        ``level`` (T,), ``label`` (T,), ``landmarks`` (T, 68, 2) px, ``pose`` (T, 3) deg,
+        ``box`` (T, 4) px; ``seed`` and the provenance recorded. Returns its path."""
+        out = self.path.with_suffix(".h5") if truth is None else Path(truth)
+        arrays = {"time": self.time.astype(np.float32), "level": self.level.astype(np.float32),
+                  "label": level_label(self.level), "landmarks": self.landmarks,
+                  "pose": self.pose, "box": face_box(self.landmarks)}
+        return write_artefact(
+            out, TRUTH, arrays,
+            attrs={"fps": self.fps, "n_frames": self.n_frames, "width": self.width,
+                   "height": self.height, "video": self.path.name,
+                   "subject_seed": self.subject_seed, "schedule": self.schedule.tolist(),
+                   "markup": "ibug68"},
+            units={"time": "s", "level": "level 1..5", "landmarks": "px", "pose": "deg",
+                   "box": "px"},
+            config=dict(self.provenance.config), seed=seed, inputs=self.provenance.inputs)
 
 
-def render_video(path: str | os.PathLike, cfg: dict | None, rng: np.random.Generator,
-                 schedule: str | np.ndarray | None = None, *, truth_path: str | os.PathLike | None = None,
-                 seed: int | None = None, progress=None, inputs=()) -> dict[str, Any]:
-    """Render an mp4 of one synthetic person following a level schedule, and its truth artefact.
+def render_video(*, path: str | os.PathLike, settings: PrepareSettings, rng: np.random.Generator,
+                 progress: Callable[..., Iterable] | None = None) -> SyntheticVideo:
+    """Render an mp4 of one synthetic person following the level schedule.
 
     Parameters
     ----------
     path : path-like
         Destination ``.mp4`` (codec 'mp4v'); written atomically and checked to decode.
-    cfg : dict
-        The ``[prepare]`` section (``video_*`` keys, plus the scene keys of the data set).
+    settings : PrepareSettings
+        The ``video_*`` keys (frame size, fps, the schedule ``video_schedule``, head motion,
+        ``video_iod_fraction`` x the frame's smaller side, colour) and the scene keys of the
+        data set (glasses, light, blur, noise, clutter).
     rng : numpy.random.Generator
-        Person, scene, head motion and noise.
-    schedule : str or (m, 2) array, optional
-        Keyframes ``time s : level``; default ``cfg["video_schedule"]`` (neutral -> very sad ->
-        neutral -> very happy -> neutral).
-    truth_path : path-like, optional
-        Default: ``path`` with suffix ``.h5`` (schema ``emoreact.video_truth``: ``time`` (T,) s,
-        ``level`` (T,), ``label`` (T,), ``landmarks`` (T, 68, 2) px, ``pose`` (T, 3) deg,
-        ``box`` (T, 4) px).
-    seed : int, optional
-        Recorded in the truth artefact.
+        Person, scene, head motion and noise (stream ``"prepare.video"``).
     progress : callable, optional
-    inputs : iterable of path-like, optional
-        Files the video was made from (e.g. the shipped shape modes), recorded with their
-        SHA-256 in the truth artefact's ``inputs``.
+        ``progress(iterable, total=..., desc=..., unit=...)``.
 
     Returns
     -------
-    dict
-        ``level`` (T,), ``landmarks`` (T, 68, 2), ``pose`` (T, 3), ``time`` (T,), ``fps``,
-        ``n_frames``, ``video`` (Path), ``truth`` (Path), ``subject_seed``.
+    SyntheticVideo
+        The truth; ``.write(seed=...)`` stores it beside the video.
     """
-    c = dict(DEFAULTS)
-    c.update(VIDEO_DEFAULTS)
-    c.update({k: v for k, v in (cfg or {}).items() if k in c})
-    fps = float(c["video_fps"])
-    w, h = int(c["video_width"]), int(c["video_height"])
-    if not (1.0 <= fps <= 120.0) or w < 64 or h < 64 or w % 2 or h % 2:
-        raise ConfigError(f"prepare video: need fps 1..120 and even sizes >= 64, got {fps}, {w}x{h}")
-    sched = parse_schedule(c["video_schedule"] if schedule is None else schedule)
+    fps = float(settings.video_fps)
+    w, h = int(settings.video_width), int(settings.video_height)
+    sched = parse_schedule(settings.video_schedule)
     times, levels = level_schedule(sched, fps)
-    color = bool(c["video_color"])
+    color = bool(settings.video_color)
     subject_seed = int(rng.integers(0, 2**31 - 1))
-    ident = make_identity(subject_seed, glasses_fraction=float(c["glasses_fraction"]))
-    base = sample_scene(rng, c, (h, w), iod=float(c["video_iod_fraction"]) * min(h, w))
+    ident = make_identity(subject_seed, glasses_fraction=float(settings.glasses_fraction))
+    base = sample_scene(rng, settings, (h, w), iod=float(settings.video_iod_fraction) * min(h, w))
     base.sunglasses = False
     base.pose = np.zeros(3)
-    bg = draw_background(h, w, rng, int(c["clutter"]), color)
-    amp = float(c["video_motion_deg"])
+    bg = draw_background(h, w, rng, int(settings.clutter), color)
+    amp = float(settings.video_motion_deg)
     freq = np.array([0.13, 0.21, 0.09]) * rng.uniform(0.8, 1.2, 3)
     phase = rng.uniform(0, 2 * np.pi, 3)
     drift = rng.uniform(0, 2 * np.pi, 2)
@@ -146,18 +195,9 @@ def render_video(path: str | os.PathLike, cfg: dict | None, rng: np.random.Gener
     finally:
         writer.release()
         partial.unlink(missing_ok=True)
-    truth = Path(truth_path) if truth_path is not None else out.with_suffix(".h5")
-    arrays = {"time": times.astype(np.float32), "level": levels.astype(np.float32),
-              "label": level_label(levels), "landmarks": lms, "pose": poses, "box": face_box(lms)}
-    write_artefact(truth, TRUTH_SCHEMA, arrays,
-                   attrs={"fps": fps, "n_frames": n, "width": w, "height": h,
-                          "video": out.name, "subject_seed": subject_seed,
-                          "schedule": sched.tolist(), "markup": "ibug68"},
-                   units={"time": "s", "level": "level 1..5", "landmarks": "px", "pose": "deg",
-                          "box": "px"},
-                   config={"prepare": dict(cfg or {})}, seed=seed, inputs=inputs)
-    return {"level": levels, "landmarks": lms, "pose": poses, "time": times, "fps": fps,
-            "n_frames": n, "video": out, "truth": truth, "subject_seed": subject_seed}
+    return SyntheticVideo(path=out, time=times, level=levels, landmarks=lms, pose=poses, fps=fps,
+                          width=w, height=h, subject_seed=subject_seed, schedule=sched,
+                          provenance=video_provenance(settings))
 
 
 def _count_frames(path: Path) -> int:

@@ -13,7 +13,8 @@ from scipy.interpolate import CubicSpline
 from ..errors import ConfigError, InputError
 from ._ik import human_ik, link_lengths_from_tags, retarget_arm
 from ._kalman import kalman_tags
-from ._robot import Limits, arm_joint_indices, head_joint_indices
+from ._robot import Limits, Robot, arm_joint_indices, head_joint_indices
+from ._settings import TrajectorySettings
 from ._teacher import SIDES, Demonstration, HumanArm
 
 __all__ = [
@@ -95,42 +96,39 @@ class GesturePlan:
                           qd=S(s, 1) / duration, qdd=S(s, 2) / duration**2)
 
 
-def rest_posture(model: pin.Model, cfg: dict) -> np.ndarray:
+def rest_posture(robot: Robot, settings: TrajectorySettings) -> np.ndarray:
     """The rest posture (nv,): arms hanging with bent elbows, head straight (``rest_arm_deg``,
     ``rest_head_deg``; the right arm mirrors roll and yaw)."""
-    q = np.zeros(model.nq)
-    arm = np.radians(np.asarray(cfg["rest_arm_deg"], dtype=float))
-    if arm.shape != (4,):
-        raise ConfigError("[trajectory] rest_arm_deg must list 4 angles (pitch, roll, yaw, elbow)")
-    q[arm_joint_indices(model, "left")] = arm
-    q[arm_joint_indices(model, "right")] = arm * np.array([1, -1, -1, 1])
-    h = head_joint_indices(model)
+    q = np.zeros(robot.nq)
+    arm = np.radians(np.asarray(settings.rest_arm_deg, dtype=float))
+    q[arm_joint_indices(robot, "left")] = arm
+    q[arm_joint_indices(robot, "right")] = arm * np.array([1, -1, -1, 1])
+    h = head_joint_indices(robot)
     if h.size:
-        q[h] = np.radians(np.asarray(cfg["rest_head_deg"], dtype=float))[: h.size]
+        q[h] = np.radians(np.asarray(settings.rest_head_deg, dtype=float))[: h.size]
     return q
 
 
-def rest_trajectory(model: pin.Model, cfg: dict, level: float) -> Trajectory:
+def rest_trajectory(robot: Robot, settings: TrajectorySettings, level: float) -> Trajectory:
     """Holding the rest posture for ``rest_hold_s`` (the neutral band's "reaction")."""
-    hold = float(cfg["rest_hold_s"])
-    rate = float(cfg["rate_hz"])
+    hold = float(settings.rest_hold_s)
+    rate = float(settings.rate_hz)
     n = int(round(hold * rate)) + 1
-    q = np.repeat(rest_posture(model, cfg)[None], n, axis=0)
+    q = np.repeat(rest_posture(robot, settings)[None], n, axis=0)
     z = np.zeros_like(q)
     return Trajectory(kind="rest", level=level, duration=hold, t=np.linspace(0, hold, n), q=q,
                       qd=z, qdd=z.copy())
 
 
-def level_grid(cfg: dict) -> np.ndarray:
-    """Levels level_min, level_min + level_step, ..., level_max (rounded to 1e-6)."""
-    lo, hi, step = float(cfg["level_min"]), float(cfg["level_max"]), float(cfg["level_step"])
-    if not (1.0 <= lo <= hi <= 5.0) or step <= 0:
-        raise ConfigError("[trajectory] need 1 <= level_min <= level_max <= 5 and level_step > 0")
+def level_grid(settings: TrajectorySettings) -> np.ndarray:
+    """Levels level_min, level_min + level_step, ..., level_max (rounded to 1e-6), shape (L,)."""
+    lo, hi = float(settings.level_min), float(settings.level_max)
+    step = float(settings.level_step)
     n = int(math.floor((hi - lo) / step + 1e-9)) + 1
     return np.round(lo + step * np.arange(n), 6)
 
 
-def gesture_for_level(level: float, cfg: dict) -> tuple[str | None, float]:
+def gesture_for_level(level: float, settings: TrajectorySettings) -> tuple[str | None, float]:
     """The seed's reaction law (§6.C): which gesture, and how long it takes.
 
     Sad below the neutral band, its duration falling linearly from ``sad_duration[0]`` (8 s) at
@@ -142,8 +140,8 @@ def gesture_for_level(level: float, cfg: dict) -> tuple[str | None, float]:
     ----------
     level : float
         Emotion level in [1, 5].
-    cfg : dict
-        The ``[trajectory]`` section.
+    settings : TrajectorySettings
+        ``neutral_band``, ``sad_duration``, ``happy_duration``, ``rest_hold_s``.
 
     Returns
     -------
@@ -154,26 +152,35 @@ def gesture_for_level(level: float, cfg: dict) -> tuple[str | None, float]:
     level = float(level)
     if not math.isfinite(level) or not 1.0 - 1e-9 <= level <= 5.0 + 1e-9:
         raise InputError(f"emotion level must be a number in [1, 5], got {level}")
-    lo, hi = (float(x) for x in cfg["neutral_band"])
-    if not lo <= hi:
-        raise ConfigError("[trajectory] neutral_band must be [low, high] with low <= high")
+    lo, hi = (float(x) for x in settings.neutral_band)
     if lo <= level <= hi:
-        return None, float(cfg["rest_hold_s"])
+        return None, float(settings.rest_hold_s)
     if level < lo:
-        d1, d3 = (float(x) for x in cfg["sad_duration"])
+        d1, d3 = (float(x) for x in settings.sad_duration)
         return "sad", float(np.interp(level, [1.0, 3.0], [d1, d3]))
-    d3, d5 = (float(x) for x in cfg["happy_duration"])
+    d3, d5 = (float(x) for x in settings.happy_duration)
     return "happy", float(np.interp(level, [3.0, 5.0], [d3, d5]))
 
 
-def plan_from_demonstration(demo: Demonstration, model: pin.Model, limits: Limits, cfg: dict
-                            ) -> tuple[GesturePlan, dict]:
+def plan_from_demonstration(demo: Demonstration, robot: Robot, limits: Limits,
+                            settings: TrajectorySettings) -> tuple[GesturePlan, dict]:
     """Turn a teacher's recording into robot via points.
 
     Steps (seed §6.A): Kalman filter/RTS smoother on the tags; teacher IK (Equ. 19); hand path
     scaled by the robot/teacher arm-length ratio and followed by each robot arm with null-space
     joint-limit avoidance (Equ. 20-22); ``via_points`` via points equally spaced in time, blended
     into the rest posture over ``end_blend`` at both ends so every gesture starts and ends at rest.
+
+    Parameters
+    ----------
+    demo : Demonstration
+    robot : Robot
+        Its ``data`` is the kinematics' scratch space.
+    limits : Limits
+        The (scaled) limits the via points must keep inside.
+    settings : TrajectorySettings
+        ``kalman_*``, ``ik_gain``, ``ik_substeps``, ``null_space_gain``, ``via_points``,
+        ``end_blend``, ``via_inner_margin_deg`` and the rest posture.
 
     Returns
     -------
@@ -182,20 +189,20 @@ def plan_from_demonstration(demo: Demonstration, model: pin.Model, limits: Limit
         ``filtered`` (T, 2, 3, 3), ``filtered_vel``, ``q_human`` (T, 8), ``q_robot`` (T, nv)
         sampled at the demonstration's frames.
     """
-    pos, vel = kalman_tags(demo.t, demo.tags, model=cfg["kalman_model"],
-                           process_noise=float(cfg["kalman_process_noise"]),
-                           measurement_noise=float(cfg["kalman_measurement_noise"]),
-                           smoother=bool(cfg["kalman_smoother"]))
+    pos, vel = kalman_tags(demo.t, demo.tags, model=settings.kalman_model,
+                           process_noise=float(settings.kalman_process_noise),
+                           measurement_noise=float(settings.kalman_measurement_noise),
+                           smoother=bool(settings.kalman_smoother))
     up, fo = link_lengths_from_tags(pos)
     human = HumanArm(up, fo)
-    gain, sub = float(cfg["ik_gain"]), int(cfg["ik_substeps"])
+    gain, sub = float(settings.ik_gain), int(settings.ik_substeps)
     q_h = human_ik(human, demo.t, pos, vel, gain=gain, substeps=sub)
-    data = model.createData()
+    model, data = robot.model, robot.data
     ratio_arm = {}
-    rest = rest_posture(model, cfg)
+    rest = rest_posture(robot, settings)
     q_r = np.repeat(rest[None], len(demo.t), axis=0)
     for a, side in enumerate(SIDES):
-        idx = arm_joint_indices(model, side)
+        idx = arm_joint_indices(robot, side)
         pin.framesForwardKinematics(model, data, np.zeros(model.nq))
         pre = side[0]
         hand, sh = model.getFrameId(f"{pre}_hand"), model.getFrameId(f"{pre}_shoulder_pitch_link")
@@ -204,27 +211,23 @@ def plan_from_demonstration(demo: Demonstration, model: pin.Model, limits: Limit
         ratio_arm[side] = ratio
         x = ratio * (pos[:, a, 2] - pos[:, a, 0])
         xd = ratio * (vel[:, a, 2] - vel[:, a, 0])
-        q_r[:, idx] = retarget_arm(model, limits, side, demo.t, x, xd, rest[idx], gain=gain,
-                                   null_gain=float(cfg["null_space_gain"]), substeps=sub)
-    h = head_joint_indices(model)
+        q_r[:, idx] = retarget_arm(robot, limits, side, demo.t, x, xd, rest[idx], gain=gain,
+                                   null_gain=float(settings.null_space_gain), substeps=sub)
+    h = head_joint_indices(robot)
     if h.size:
         q_r[:, h] = demo.head[:, : h.size]
-    k = int(cfg["via_points"])
-    if k < 4:
-        raise ConfigError(f"[trajectory] via_points must be >= 4, got {k}")
+    k = int(settings.via_points)
     s_all = (demo.t - demo.t[0]) / (demo.t[-1] - demo.t[0])
     s_via = np.linspace(0.0, 1.0, k)
     q_via = np.stack([np.interp(s_via, s_all, q_r[:, j]) for j in range(model.nv)], axis=1)
     # The teacher starts and ends at rest, so the IK's ends differ from the robot's rest posture
     # only by noise and the null-space swivel: blend to rest over ``end_blend`` of the gesture.
-    blend = float(cfg["end_blend"])
-    if not 0.0 < blend < 0.5:
-        raise ConfigError(f"[trajectory] end_blend must be in (0, 0.5), got {blend}")
+    blend = float(settings.end_blend)
     u = np.clip(np.minimum(s_via, 1.0 - s_via) / blend, 0.0, 1.0)
     w = 0.5 * (1.0 + np.cos(np.pi * u))  # 1 at the ends, 0 beyond the blend
     q_via = w[:, None] * rest[None] + (1.0 - w[:, None]) * q_via
     # Keep via points a little inside the ranges so spline overshoot rarely reaches the 1° margin.
-    inner = math.radians(float(cfg["via_inner_margin_deg"]))
+    inner = math.radians(float(settings.via_inner_margin_deg))
     clipped = int(np.sum((q_via < limits.lower + inner) | (q_via > limits.upper - inner)))
     q_via = np.clip(q_via, limits.lower + inner, limits.upper - inner)
     plan = GesturePlan(kind=demo.kind, s=s_via, q=q_via,

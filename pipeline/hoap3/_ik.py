@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError
-from ._robot import Limits, arm_joint_indices
+from ._robot import Limits, Robot, arm_joint_indices
 from ._teacher import SIDES, HumanArm
 
 __all__ = ["damped_pinv", "human_ik", "link_lengths_from_tags", "retarget_arm",
@@ -117,7 +117,7 @@ def limit_distance(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
     return np.minimum(q - lower, upper - q) / (upper - lower)
 
 
-def retarget_arm(model: pin.Model, limits: Limits, side: str, t: np.ndarray, x_ref: np.ndarray,
+def retarget_arm(robot: Robot, limits: Limits, side: str, t: np.ndarray, x_ref: np.ndarray,
                  xd_ref: np.ndarray, q_init: np.ndarray, *, gain: float = 10.0,
                  null_gain: float = 20.0, substeps: int = 4, settle: int = 300,
                  min_flex: float = np.radians(20.0)) -> np.ndarray:
@@ -132,8 +132,8 @@ def retarget_arm(model: pin.Model, limits: Limits, side: str, t: np.ndarray, x_r
 
     Parameters
     ----------
-    model : pinocchio.Model
-        The robot.
+    robot : Robot
+        The robot (its ``data`` is the IK's scratch space).
     limits : Limits
     side : {"left", "right"}
     t : ndarray, shape (T,)
@@ -152,9 +152,10 @@ def retarget_arm(model: pin.Model, limits: Limits, side: str, t: np.ndarray, x_r
     ndarray, shape (T, 4)
     """
     if null_gain < 0:
-        raise ConfigError(f"[trajectory] null_space_gain (k_l) must be >= 0, got {null_gain}")
-    idx = arm_joint_indices(model, side)
-    data = model.createData()
+        # a direct call's guard; from the config, TrajectorySettings checks null_space_gain
+        raise ConfigError(f"null_gain (k_l of Equ. 22) must be >= 0, got {null_gain}")
+    idx = arm_joint_indices(robot, side)
+    model, data = robot.model, robot.data
     pre = side[0]
     hand = model.getFrameId(f"{pre}_hand")
     shoulder = model.getFrameId(f"{pre}_shoulder_pitch_link")

@@ -1,5 +1,6 @@
-"""The per-level trajectory library (``trajectories.h5``, schema ``emoreact.trajectories`` v1) and
-its CSV / ROS ``trajectory_msgs/JointTrajectory`` exports."""
+"""The per-level trajectory library in memory (``trajectories.h5``, registry kind
+``trajectories``; layout in :mod:`._build`), the trajectory of any level, and the CSV / ROS
+``trajectory_msgs/JointTrajectory`` exports (``emoreact trajectory export``)."""
 
 from __future__ import annotations
 
@@ -12,135 +13,103 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from ..artefacts import read_artefact
 from ..errors import ArtefactError, ConfigError, InputError
+from ..registry import ARTEFACTS
 from ._gesture import GesturePlan, Trajectory, gesture_for_level, level_grid, rest_trajectory
-from ._robot import Limits, load_robot
-from ._verify import CHECKS, fastest_duration, verify_trajectory
+from ._robot import Limits, Robot, load_robot
+from ._settings import TrajectorySettings
+from ._verify import fastest_duration, verify_trajectory
 
 __all__ = [
-    "SCHEMA",
+    "EXPORT_FORMATS",
+    "TrajectoryExport",
     "TrajectoryLibrary",
     "build_trajectories",
     "export_csv",
     "export_ros",
-    "library_arrays",
+    "export_trajectory",
+    "level_key",
+    "library_robot",
     "load_library",
     "trajectory_for_level",
 ]
 
-SCHEMA = "emoreact.trajectories"
-SCHEMA_VERSION = 1
+#: ``emoreact trajectory export --format`` choices
+EXPORT_FORMATS = ("csv", "ros")
 
 
-def trajectory_for_level(model: pin.Model, limits: Limits, plans: dict[str, GesturePlan],
-                         level: float, cfg: dict, *, retime: bool | None = None) -> Trajectory:
+def trajectory_for_level(robot: Robot, limits: Limits, plans: dict[str, GesturePlan],
+                         level: float, settings: TrajectorySettings, *,
+                         retime: bool | None = None) -> Trajectory:
     """The verified reaction trajectory for any level in [1, 5].
 
     Parameters
     ----------
-    model, limits
-        The robot (``load_robot``, ``joint_limits``; scale ``limits`` by the config's
-        ``torque_scale``/``velocity_scale`` before calling).
+    robot : Robot
+    limits : Limits
+        The robot's limits scaled by ``torque_scale`` / ``velocity_scale``
+        (:func:`robot_and_limits`), or a library's stored ones.
     plans : dict
         ``{"happy": GesturePlan, "sad": GesturePlan}``.
     level : float
-    cfg : dict
-        The ``[trajectory]`` section.
+    settings : TrajectorySettings
+        The level law, ``rate_hz``, ``position_margin_deg``, ``threads``, the retiming settings.
     retime : bool, optional
-        Override ``cfg["retime"]``: on a violation, slow the gesture down to the fastest duration
-        that passes (``trajectory.nominal_duration`` keeps the law's value) instead of raising.
+        Override ``settings.retime``: on a violation, slow the gesture down to the fastest
+        duration that passes (``trajectory.nominal_duration`` keeps the law's value) instead of
+        raising.
 
     Raises
     ------
     LimitViolation
         The trajectory breaks a limit and retiming is off (or cannot fix it).
     """
-    retime = bool(cfg["retime"]) if retime is None else retime
-    kind, duration = gesture_for_level(level, cfg)
-    rate = float(cfg["rate_hz"])
-    margin = float(cfg["position_margin_deg"])
-    threads = int(cfg["threads"])
+    retime = bool(settings.retime) if retime is None else retime
+    kind, duration = gesture_for_level(level, settings)
+    rate = float(settings.rate_hz)
+    margin = float(settings.position_margin_deg)
+    threads = int(settings.threads)
     if kind is None:
-        tr = rest_trajectory(model, cfg, level)
+        tr = rest_trajectory(robot, settings, level)
     else:
         if kind not in plans:
             raise ArtefactError(f"no {kind!r} gesture in the trajectory library")
         tr = plans[kind].sample(duration, rate, level)
     tr.nominal_duration = tr.duration
-    rep = verify_trajectory(model, limits, tr, position_margin_deg=margin, threads=threads,
+    rep = verify_trajectory(robot, limits, tr, position_margin_deg=margin, threads=threads,
                             raise_on_violation=not retime or kind is None)
     if rep.ok or kind is None:
         return tr
-    new_T, tr2 = fastest_duration(model, limits, plans[kind], rate, start=duration,
-                                  position_margin_deg=margin, tol=float(cfg["retime_tol_s"]),
-                                  max_duration=float(cfg["retime_max_s"]), threads=threads,
+    new_T, tr2 = fastest_duration(robot, limits, plans[kind], rate, start=duration,
+                                  position_margin_deg=margin, tol=float(settings.retime_tol_s),
+                                  max_duration=float(settings.retime_max_s), threads=threads,
                                   level=level)
     tr2.nominal_duration = duration
     return tr2
 
 
-def build_trajectories(model: pin.Model, limits: Limits, plans: dict[str, GesturePlan], cfg: dict,
-                       levels: Iterable[float] | None = None,
+def build_trajectories(robot: Robot, limits: Limits, plans: dict[str, GesturePlan],
+                       settings: TrajectorySettings, levels: Iterable[float] | None = None,
                        progress: Callable[[Iterable], Iterable] | None = None
                        ) -> list[Trajectory]:
-    """Verified trajectories for every level of the grid (``level_min:level_step:level_max``).
+    """Verified trajectories for every level of the grid (``level_min:level_step:level_max``,
+    or ``levels``), in level order.
 
     Raises
     ------
     LimitViolation
-        At the first failing level when ``cfg["retime"]`` is false.
+        At the first failing level when ``settings.retime`` is false.
     """
-    levels = level_grid(cfg) if levels is None else np.asarray(list(levels), dtype=float)
+    levels = level_grid(settings) if levels is None else np.asarray(list(levels), dtype=float)
     it = progress(levels) if progress else levels
-    return [trajectory_for_level(model, limits, plans, float(lv), cfg) for lv in it]
+    return [trajectory_for_level(robot, limits, plans, float(lv), settings) for lv in it]
 
 
-def _level_key(level: float) -> str:
+def level_key(level: float) -> str:
+    """The artefact group of one level's trajectory, ``traj/<level:.3f>``."""
     return f"traj/{level:.3f}"
-
-
-def library_arrays(trajs: list[Trajectory], limits: Limits, plans: dict[str, GesturePlan]
-                   ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    """Arrays and units for ``write_artefact`` (layout in the module docstring of the CLI)."""
-    L, nv = len(trajs), len(limits.names)
-    arrays: dict[str, np.ndarray] = {
-        "joint_names": np.array(limits.names),
-        "levels": np.array([t.level for t in trajs]),
-        "kind": np.array([t.kind for t in trajs]),
-        "duration": np.array([t.duration for t in trajs]),
-        "nominal_duration": np.array([t.nominal_duration for t in trajs]),
-        "retimed": np.array([abs(t.duration - t.nominal_duration) > 1e-12 for t in trajs]),
-        "ok": np.array([bool(t.report.ok) for t in trajs]),
-        "n_samples": np.array([len(t.t) for t in trajs], dtype=np.int32),
-        "peak_torque": np.stack([t.report.peak_torque for t in trajs]),
-        "rms_torque": np.stack([t.report.rms_torque for t in trajs]),
-        "peak_velocity": np.stack([t.report.peak_velocity for t in trajs]),
-        "limits/lower": limits.lower, "limits/upper": limits.upper,
-        "limits/velocity": limits.velocity, "limits/torque_peak": limits.torque_peak,
-        "limits/torque_avg": limits.torque_avg,
-    }
-    units = {"levels": "1", "duration": "s", "nominal_duration": "s", "peak_torque": "N m",
-             "rms_torque": "N m", "peak_velocity": "rad/s", "limits/lower": "rad",
-             "limits/upper": "rad", "limits/velocity": "rad/s", "limits/torque_peak": "N m",
-             "limits/torque_avg": "N m"}
-    for check in CHECKS:
-        arrays[f"margins/{check}"] = np.stack([t.report.margins[check] for t in trajs])
-        units[f"margins/{check}"] = {"position": "rad", "velocity": "rad/s"}.get(check, "N m")
-    for t in trajs:
-        k = _level_key(t.level)
-        for name, unit in (("t", "s"), ("q", "rad"), ("qd", "rad/s"), ("qdd", "rad/s^2"),
-                           ("tau", "N m")):
-            arrays[f"{k}/{name}"] = getattr(t, name)
-            units[f"{k}/{name}"] = unit
-    for kind, plan in plans.items():
-        arrays[f"plans/{kind}/s"] = plan.s
-        arrays[f"plans/{kind}/q"] = plan.q
-        units[f"plans/{kind}/q"] = "rad"
-    assert arrays["peak_torque"].shape == (L, nv)
-    return arrays, units
 
 
 @dataclass
@@ -157,8 +126,8 @@ class TrajectoryLibrary:
     limits : Limits
         The (possibly scaled) limits the library was verified against.
     plans : dict of str to GesturePlan
-    cfg : dict
-        The ``[trajectory]`` section it was built with.
+    settings : TrajectorySettings
+        The ``[trajectory]`` settings it was built with (read back from the stored config).
     """
 
     path: Path
@@ -171,7 +140,7 @@ class TrajectoryLibrary:
     joint_names: list[str]
     limits: Limits
     plans: dict[str, GesturePlan]
-    cfg: dict
+    settings: TrajectorySettings
     _arrays: dict[str, np.ndarray]
 
     def index(self, level: float) -> int:
@@ -183,30 +152,55 @@ class TrajectoryLibrary:
     def stored(self, level: float) -> Trajectory:
         """The stored trajectory of the grid level nearest ``level`` (t, q, q̇, q̈, τ)."""
         i = self.index(level)
-        k = _level_key(float(self.levels[i]))
+        k = level_key(float(self.levels[i]))
         a = self._arrays
         return Trajectory(kind=str(self.kind[i]), level=float(self.levels[i]),
                           duration=float(self.duration[i]), t=a[f"{k}/t"], q=a[f"{k}/q"],
                           qd=a[f"{k}/qd"], qdd=a[f"{k}/qdd"], tau=a[f"{k}/tau"],
                           nominal_duration=float(self.nominal_duration[i]))
 
-    def at_level(self, level: float, *, model: pin.Model | None = None,
+    def at_level(self, level: float, *, robot: Robot | None = None,
                  retime: bool | None = None) -> Trajectory:
         """A trajectory for exactly ``level`` (off the grid too), rebuilt from the stored via
-        points with the stored config and re-verified against the stored limits."""
-        model = load_robot(self.cfg.get("urdf") or None, float(self.cfg["armature"])) \
-            if model is None else model
-        return trajectory_for_level(model, self.limits, self.plans, float(level), self.cfg,
+        points with the stored settings and re-verified against the stored limits.
+
+        Parameters
+        ----------
+        level : float
+        robot : Robot, optional
+            The library's robot (:func:`library_robot`); loaded here when not given (pass it
+            when calling many times).
+        retime : bool, optional
+            Override the stored ``retime``.
+        """
+        robot = library_robot(self) if robot is None else robot
+        return trajectory_for_level(robot, self.limits, self.plans, float(level), self.settings,
                                     retime=retime)
 
 
+def library_robot(library: TrajectoryLibrary) -> Robot:
+    """The robot a library was built for (its stored ``urdf`` and ``armature``)."""
+    return load_robot(library.settings.robot_urdf, float(library.settings.armature))
+
+
 def load_library(path: str | Path) -> TrajectoryLibrary:
-    """Read ``trajectories.h5`` (checks schema ``emoreact.trajectories`` v1)."""
-    art = read_artefact(path, SCHEMA, SCHEMA_VERSION)
+    """Read ``trajectories.h5`` (checks the registry's schema and version).
+
+    Raises
+    ------
+    ArtefactError
+        Missing file (the message says how to make it), wrong schema or version, or a stored
+        ``[trajectory]`` config these settings do not accept.
+    """
+    art = read_artefact(path, ARTEFACTS["trajectories"])
     try:
-        cfg = tomllib.loads(art.config)["trajectory"]
+        stored = tomllib.loads(art.config)["trajectory"]
     except (tomllib.TOMLDecodeError, KeyError):
         raise ArtefactError(f"{art.path}: no [trajectory] config stored") from None
+    try:
+        settings = TrajectorySettings.from_config(stored)
+    except ConfigError as exc:
+        raise ArtefactError(f"{art.path}: stored [trajectory] config not usable ({exc})") from None
     names = [str(n) for n in art["joint_names"]]
     lim = Limits(names, art["limits/lower"], art["limits/upper"], art["limits/velocity"],
                  art["limits/torque_peak"], art["limits/torque_avg"])
@@ -217,7 +211,85 @@ def load_library(path: str | Path) -> TrajectoryLibrary:
     return TrajectoryLibrary(path=art.path, levels=art["levels"], kind=art["kind"],
                              duration=art["duration"], nominal_duration=art["nominal_duration"],
                              ok=art["ok"], retimed=art["retimed"], joint_names=names, limits=lim,
-                             plans=plans, cfg=cfg, _arrays=art.arrays)
+                             plans=plans, settings=settings, _arrays=art.arrays)
+
+
+# ----------------------------------------------------------------------- trajectory export
+
+
+@dataclass
+class TrajectoryExport:
+    """One level's trajectory, ready to write as CSV or as a ROS message
+    (:func:`export_trajectory`).
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+    joint_names : list of str
+    fmt : {"csv", "ros"}
+    """
+
+    trajectory: Trajectory
+    joint_names: list[str]
+    fmt: str
+
+    @property
+    def file_name(self) -> str:
+        """The default file name, ``trajectory_L<level:.2f>.csv`` (or ``.yaml`` for ROS)."""
+        ext = ".csv" if self.fmt == "csv" else ".yaml"
+        return f"trajectory_L{self.trajectory.level:.2f}{ext}"
+
+    def write(self, path: str | Path) -> Path:
+        """Write to ``path`` (csv: a ``.csv`` name; ros: ``.yaml``/``.yml``, or ``.json``).
+
+        Raises
+        ------
+        ConfigError
+            A file name the format cannot write.
+        """
+        p = Path(path)
+        if self.fmt == "csv":
+            if p.suffix.lower() != ".csv":
+                raise ConfigError(f"{p}: --format csv needs a .csv file name")
+            return export_csv(self.trajectory, self.joint_names, p)
+        return export_ros(self.trajectory, self.joint_names, p)
+
+    def summary(self) -> str:
+        """What was exported, in one line (after ``wrote <path>: ``)."""
+        tr = self.trajectory
+        return f"{tr.kind} at level {tr.level:g}, {tr.duration:.2f} s, {len(tr.t)} points"
+
+
+def export_trajectory(library: TrajectoryLibrary | str | Path, *, level: float,
+                      fmt: str = "csv", exact: bool = False,
+                      robot: Robot | None = None) -> TrajectoryExport:
+    """One level's trajectory of a library, for ``emoreact trajectory export``.
+
+    Parameters
+    ----------
+    library : TrajectoryLibrary or path-like
+        The library, or its ``trajectories.h5`` (read after ``level`` and ``fmt`` are checked).
+    level : float
+        Emotion level in [1, 5].
+    fmt : {"csv", "ros"}
+    exact : bool
+        Rebuild exactly at ``level`` and re-verify (:meth:`TrajectoryLibrary.at_level`) instead
+        of taking the nearest stored level.
+    robot : Robot, optional
+        For ``exact``: the library's robot (loaded when not given).
+
+    Raises
+    ------
+    ConfigError
+        ``level`` outside [1, 5] or an unknown ``fmt``.
+    """
+    if not math.isfinite(level) or not 1.0 <= level <= 5.0:
+        raise ConfigError(f"--level must be in [1, 5], got {level}")
+    if fmt not in EXPORT_FORMATS:
+        raise ConfigError(f"--format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
+    lib = library if isinstance(library, TrajectoryLibrary) else load_library(library)
+    tr = lib.at_level(level, robot=robot) if exact else lib.stored(level)
+    return TrajectoryExport(trajectory=tr, joint_names=list(lib.joint_names), fmt=fmt)
 
 
 # ------------------------------------------------------------------------------------- exports

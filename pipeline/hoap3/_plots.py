@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._gesture import Trajectory
-from ._robot import Limits
+from ._robot import Limits, Robot
 
 __all__ = ["plot_arm_joints", "plot_demo", "plot_stick", "plot_torques"]
 
@@ -85,10 +85,10 @@ def _skeleton(model: pin.Model, data: pin.Data, q: np.ndarray) -> list[np.ndarra
     return chains
 
 
-def plot_stick(model: pin.Model, trajs: list[Trajectory], path: Path, n_frames: int = 5) -> Path:
+def plot_stick(robot: Robot, trajs: list[Trajectory], path: Path, n_frames: int = 5) -> Path:
     """Front (y-z) and side (x-z) stick figures of the robot at key frames of each gesture."""
     plt = _plt()
-    data = model.createData()
+    model, data = robot.model, robot.data
     fig, axes = plt.subplots(len(trajs), 2, figsize=(8, 3.6 * len(trajs)), squeeze=False)
     for row, tr in zip(axes, trajs):
         idx = np.linspace(0, len(tr.t) - 1, n_frames).round().astype(int)

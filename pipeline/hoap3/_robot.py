@@ -1,4 +1,11 @@
-"""The HOAP-3 upper-body model: loading, limits, forward kinematics and batched inverse dynamics."""
+"""The HOAP-3 upper body as an explicit workspace: model, data, limits and the RNEA thread pool.
+
+Pinocchio splits a robot into a constant ``Model`` and a ``Data`` workspace the algorithms write
+into; :class:`Robot` holds both, the limits read from the URDF and the ``ModelPool`` of
+``rneaInParallel``, built once by :func:`load_robot`. Every function here that computes with the
+robot takes that object, so two robots never share a buffer and nothing is cached behind the
+caller's back.
+"""
 
 from __future__ import annotations
 
@@ -16,50 +23,27 @@ from ..errors import ConfigError, InputError
 __all__ = [
     "Limits",
     "ROBOT_URDF",
+    "Robot",
     "arm_joint_indices",
+    "head_joint_indices",
     "inverse_dynamics",
     "joint_limits",
+    "joint_names",
     "load_robot",
+    "urdf_path",
 ]
 
 ROBOT_URDF = ("robots", "hoap3_upper.urdf")
 
 
-def _urdf_path(urdf: str | Path | None) -> Path:
+def urdf_path(urdf: str | Path | None) -> Path:
+    """The URDF file ``urdf`` (None or ``""``: the packaged HOAP-3 model), which must exist."""
     if urdf is None or str(urdf) == "":
         return resource_path(*ROBOT_URDF)
     p = Path(urdf)
     if not p.is_file():
         raise InputError(f"{p}: robot URDF does not exist")
     return p
-
-
-def load_robot(urdf: str | Path | None = None, armature: float = 0.0) -> pin.Model:
-    """Load the HOAP-3 upper body (or another URDF) as a fixed-base Pinocchio model.
-
-    Parameters
-    ----------
-    urdf : path-like, optional
-        URDF file; default the packaged ``configs/robots/hoap3_upper.urdf``.
-    armature : float
-        Rotor inertia reflected to each joint, kg m² (unpublished for HOAP-3: default 0).
-
-    Returns
-    -------
-    pinocchio.Model
-        nq = nv = 10 for the default model: head yaw, head pitch, then the left and right arm
-        (shoulder pitch, roll, yaw, elbow), in Pinocchio's joint order (see ``model.names``).
-    """
-    path = _urdf_path(urdf)
-    try:
-        model = pin.buildModelFromUrdf(str(path))
-    except (RuntimeError, ValueError) as exc:
-        raise InputError(f"{path}: not a loadable URDF ({exc})") from None
-    if not math.isfinite(armature) or armature < 0:
-        raise ConfigError(f"[trajectory] armature must be >= 0, got {armature}")
-    model.armature = np.full(model.nv, float(armature))
-    model.name = str(path)
-    return model
 
 
 @dataclass
@@ -91,16 +75,14 @@ class Limits:
                       self.torque_avg * torque_scale)
 
 
-def joint_names(model: pin.Model) -> list[str]:
-    """Names of the 1-DOF joints in q order."""
+def _joint_names(model: pin.Model) -> list[str]:
     return [str(model.names[j]) for j in range(1, model.njoints)]
 
 
-def joint_limits(model: pin.Model, urdf: str | Path | None = None) -> Limits:
-    """Read the limits of ``model``: ranges, velocity and peak effort from Pinocchio, the average
-    torque rating from the URDF's ``<rating average=...>`` element (peak when absent)."""
-    names = joint_names(model)
-    path = _urdf_path(urdf)
+def _rated_limits(model: pin.Model, path: Path) -> Limits:
+    """Ranges, velocity and peak effort from Pinocchio, the average torque rating from the
+    URDF's ``<rating average=...>`` element (the peak where absent)."""
+    names = _joint_names(model)
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as exc:
@@ -124,8 +106,99 @@ def joint_limits(model: pin.Model, urdf: str | Path | None = None) -> Limits:
     return lim
 
 
-def arm_joint_indices(model: pin.Model, side: str) -> np.ndarray:
+class Robot:
+    """One robot's workspace: the Pinocchio model, its data, its rated limits, its RNEA pool.
+
+    Build it once (:func:`load_robot`) and pass it to every function that computes with the
+    robot; the model must not be changed afterwards (the pool holds a copy of it, and the
+    limits were read from it).
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        Fixed-base model, 1-DOF joints (nq = nv).
+    urdf : path-like
+        The file ``model`` was built from (its ``<rating average=...>`` elements give the
+        average torque ratings).
+
+    Attributes
+    ----------
+    model : pinocchio.Model
+    data : pinocchio.Data
+        Scratch space of the kinematics (IK, retargeting, stick figures).
+    pool : pinocchio.ModelPool
+        Model copies and data of ``rneaInParallel`` (grown to the threads asked for).
+    limits : Limits
+        The rated limits (ranges, velocity, peak and average torque), unscaled.
+    urdf : Path
+    """
+
+    def __init__(self, model: pin.Model, urdf: str | Path):
+        self.model = model
+        self.urdf = Path(urdf)
+        self.limits = _rated_limits(model, self.urdf)
+        self.data = model.createData()
+        self.pool = pin.ModelPool(model, 1)
+
+    @property
+    def nq(self) -> int:
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        return int(self.model.nv)
+
+    @property
+    def name(self) -> str:
+        """The model's name: the URDF's path (stored in the artefacts as ``robot``)."""
+        return str(self.model.name)
+
+    def __repr__(self) -> str:
+        return f"Robot({self.urdf}, nv={self.nv})"
+
+
+def load_robot(urdf: str | Path | None = None, armature: float = 0.0) -> Robot:
+    """Load the HOAP-3 upper body (or another URDF) as a fixed-base robot workspace.
+
+    Parameters
+    ----------
+    urdf : path-like, optional
+        URDF file; default the packaged ``configs/robots/hoap3_upper.urdf``.
+    armature : float
+        Rotor inertia reflected to each joint, kg m² (unpublished for HOAP-3: default 0; the
+        ``[trajectory] armature`` setting, checked by :class:`TrajectorySettings`).
+
+    Returns
+    -------
+    Robot
+        nq = nv = 10 for the default model: head yaw, head pitch, then the left and right arm
+        (shoulder pitch, roll, yaw, elbow), in Pinocchio's joint order (see ``model.names``).
+    """
+    path = urdf_path(urdf)
+    if not math.isfinite(armature) or armature < 0:
+        raise ConfigError(f"robot armature must be a number >= 0, got {armature}")
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise InputError(f"{path}: not a loadable URDF ({exc})") from None
+    model.armature = np.full(model.nv, float(armature))
+    model.name = str(path)
+    return Robot(model, path)
+
+
+def joint_names(robot: Robot) -> list[str]:
+    """Names of the 1-DOF joints in q order."""
+    return _joint_names(robot.model)
+
+
+def joint_limits(robot: Robot) -> Limits:
+    """A copy of the robot's rated limits (scale it with :meth:`Limits.scaled`)."""
+    return robot.limits.scaled()
+
+
+def arm_joint_indices(robot: Robot, side: str) -> np.ndarray:
     """q indices of one arm's shoulder pitch, roll, yaw and elbow, shape ``(4,)``."""
+    model = robot.model
     pre = side[0]
     out = []
     for j in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow"):
@@ -136,28 +209,14 @@ def arm_joint_indices(model: pin.Model, side: str) -> np.ndarray:
     return np.asarray(out, dtype=int)
 
 
-def head_joint_indices(model: pin.Model) -> np.ndarray:
+def head_joint_indices(robot: Robot) -> np.ndarray:
     """q indices of head yaw and pitch, shape ``(2,)`` (empty when the model has no head)."""
+    model = robot.model
     return np.asarray([model.joints[model.getJointId(n)].idx_q for n in ("head_yaw", "head_pitch")
                        if model.existJointName(n)], dtype=int)
 
 
-class _Pool:
-    """A cached :class:`pinocchio.ModelPool` per model (building one copies the model)."""
-
-    cache: dict[int, tuple[pin.Model, object]] = {}
-
-    @classmethod
-    def get(cls, model: pin.Model):
-        key = id(model)
-        hit = cls.cache.get(key)
-        if hit is None or hit[0] is not model:
-            hit = (model, pin.ModelPool(model, 1))
-            cls.cache[key] = hit
-        return hit[1]
-
-
-def inverse_dynamics(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+def inverse_dynamics(robot: Robot, q: np.ndarray, v: np.ndarray, a: np.ndarray,
                      threads: int = 1) -> np.ndarray:
     """Joint torques by the Recursive Newton-Euler Algorithm, gravity included (Equ. 23-30).
 
@@ -166,7 +225,8 @@ def inverse_dynamics(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np.ndarr
 
     Parameters
     ----------
-    model : pinocchio.Model
+    robot : Robot
+        Its pool is grown to ``threads`` if smaller.
     q, v, a : ndarray, shape (n, nv)
     threads : int
         Worker threads for ``rneaInParallel`` (1: the same arithmetic as a ``pin.rnea`` loop).
@@ -179,11 +239,12 @@ def inverse_dynamics(model: pin.Model, q: np.ndarray, v: np.ndarray, a: np.ndarr
     q = np.asarray(q, dtype=float)
     n = q.shape[0]
     if n == 0:
-        return np.zeros((0, model.nv))
-    pool = _Pool.get(model)
+        return np.zeros((0, robot.nv))
+    pool = robot.pool
     if threads > pool.size():
         pool.resize(threads)
-    tau = np.empty((model.nv, n), order="F")
-    pin.rneaInParallel(int(threads), pool, np.asfortranarray(q.T), np.asfortranarray(np.asarray(v, float).T),
+    tau = np.empty((robot.nv, n), order="F")
+    pin.rneaInParallel(int(threads), pool, np.asfortranarray(q.T),
+                       np.asfortranarray(np.asarray(v, float).T),
                        np.asfortranarray(np.asarray(a, float).T), tau)
     return tau.T

@@ -6,11 +6,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from ..errors import ConfigError, LimitViolation
 from ._gesture import GesturePlan, Trajectory
-from ._robot import Limits, inverse_dynamics
+from ._robot import Limits, Robot, inverse_dynamics
 
 __all__ = ["VerificationReport", "fastest_duration", "verify_trajectory"]
 
@@ -44,7 +43,7 @@ class VerificationReport:
         return self.violations[0] if self.violations else "ok"
 
 
-def verify_trajectory(model: pin.Model, limits: Limits, traj: Trajectory, *,
+def verify_trajectory(robot: Robot, limits: Limits, traj: Trajectory, *,
                       position_margin_deg: float = 1.0, threads: int = 1,
                       raise_on_violation: bool = False) -> VerificationReport:
     """Check a trajectory and store its torques in ``traj.tau``.
@@ -55,7 +54,7 @@ def verify_trajectory(model: pin.Model, limits: Limits, traj: Trajectory, *,
 
     Parameters
     ----------
-    model : pinocchio.Model
+    robot : Robot
     limits : Limits
     traj : Trajectory
     position_margin_deg : float
@@ -72,7 +71,7 @@ def verify_trajectory(model: pin.Model, limits: Limits, traj: Trajectory, *,
     q, qd, qdd = traj.q, traj.qd, traj.qdd
     if not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
         raise LimitViolation(f"{traj.kind} trajectory at level {traj.level:g}: non-finite samples")
-    tau = inverse_dynamics(model, q, qd, qdd, threads=threads)
+    tau = inverse_dynamics(robot, q, qd, qdd, threads=threads)
     traj.tau = tau
     marg = math.radians(position_margin_deg)
     pos_m = np.minimum(q.min(axis=0) - (limits.lower + marg), (limits.upper - marg) - q.max(axis=0))
@@ -106,7 +105,7 @@ def verify_trajectory(model: pin.Model, limits: Limits, traj: Trajectory, *,
     return report
 
 
-def fastest_duration(model: pin.Model, limits: Limits, plan: GesturePlan, rate: float, *,
+def fastest_duration(robot: Robot, limits: Limits, plan: GesturePlan, rate: float, *,
                      start: float, position_margin_deg: float = 1.0, tol: float = 0.01,
                      max_duration: float = 60.0, threads: int = 1, level: float = float("nan")
                      ) -> tuple[float, Trajectory]:
@@ -117,6 +116,24 @@ def fastest_duration(model: pin.Model, limits: Limits, plan: GesturePlan, rate: 
     position violation, or gravity alone above a rating) no retiming helps and
     :class:`LimitViolation` is raised.
 
+    Parameters
+    ----------
+    robot : Robot
+    limits : Limits
+    plan : GesturePlan
+    rate : float
+        Sample rate, Hz.
+    start : float
+        The law's duration, s (the search never goes below it).
+    position_margin_deg, threads
+        As for :func:`verify_trajectory`.
+    tol : float
+        Bisection tolerance, s (> 0).
+    max_duration : float
+        Give up beyond this duration, s (> ``start``).
+    level : float
+        For the trajectory and the messages.
+
     Returns
     -------
     duration : float
@@ -125,11 +142,13 @@ def fastest_duration(model: pin.Model, limits: Limits, plan: GesturePlan, rate: 
         Sampled at that duration and verified (``.report.ok`` True).
     """
     if tol <= 0 or max_duration <= start:
-        raise ConfigError("[trajectory] retime_tol_s must be > 0 and retime_max_s > the duration")
+        # a direct call's guard; TrajectorySettings checks retime_tol_s and retime_max_s
+        raise ConfigError(f"retiming needs tol > 0 and max_duration > start, got tol {tol}, "
+                          f"max_duration {max_duration}, start {start}")
 
     def run(T):
         tr = plan.sample(T, rate, level)
-        rep = verify_trajectory(model, limits, tr, position_margin_deg=position_margin_deg,
+        rep = verify_trajectory(robot, limits, tr, position_margin_deg=position_margin_deg,
                                 threads=threads)
         return rep.ok, tr
 

@@ -1,6 +1,9 @@
 """``emoreact react``: read a video's faces frame by frame and plan both robots' reactions.
 
-Public API (pure functions and small classes over numpy arrays):
+The stage: :func:`react_video` (a video, the :class:`ReactionModels` loaded once, the
+:class:`ReactSettings`) returns a :class:`Reaction` that writes itself (``Reaction.write(folder)``).
+
+Its parts (pure functions and small classes over numpy arrays):
 
 * frames — :func:`iter_frames`, :func:`probe_video` (a video OpenCV decodes, or a folder of images);
 * smoothing — :func:`smooth_level` (:func:`kalman_level`, :func:`exponential_level`);
@@ -15,21 +18,25 @@ Public API (pure functions and small classes over numpy arrays):
 
 from ._draw import PANEL_WIDTH, VideoSink, annotate_frame, arm_points, stick_figure
 from ._frames import IMAGE_SUFFIXES, Frame, VideoInfo, iter_frames, probe_video
+from ._models import ModelFiles, ReactionModels
+from ._reaction import Reaction, react_video, reaction_folder
+from ._settings import SMOOTHERS, ReactSettings
 from ._outputs import plot_level, write_frames_csv
 from ._record import frame_columns, reaction_arrays
 from ._run import (HoapPlan, Perception, gesture_law, landmark_boxes, novelty_score, perceive,
                    plan_hoap3, trusted_frames)
 from ._schedule import Gesture, ReactionSchedule, schedule_reactions
-from ._track import TRACK_KEYS, GuardedTracker
-from ._smooth import SMOOTHERS, exponential_level, kalman_level, smooth_level
+from ._track import GuardedTracker
+from ._smooth import exponential_level, kalman_level, smooth_level
 from ._xinren import XinrenPlan, imitate_face, neutral_face
 
 __all__ = [
+    "ModelFiles", "Reaction", "ReactionModels", "ReactSettings", "react_video", "reaction_folder",
     "IMAGE_SUFFIXES", "Frame", "VideoInfo", "iter_frames", "probe_video",
     "SMOOTHERS", "exponential_level", "kalman_level", "smooth_level",
     "Gesture", "ReactionSchedule", "schedule_reactions",
     "PANEL_WIDTH", "VideoSink", "annotate_frame", "arm_points", "stick_figure",
     "plot_level", "write_frames_csv",
-    "TRACK_KEYS", "GuardedTracker", "Perception", "perceive", "landmark_boxes", "novelty_score", "trusted_frames", "HoapPlan", "gesture_law", "plan_hoap3",
+    "GuardedTracker", "Perception", "perceive", "landmark_boxes", "novelty_score", "trusted_frames", "HoapPlan", "gesture_law", "plan_hoap3",
     "XinrenPlan", "imitate_face", "neutral_face", "reaction_arrays", "frame_columns",
 ]

@@ -74,6 +74,8 @@ class Perception:
         off): only these frames' levels reach the smoother and the scheduler.
     max_novelty : float
         The gate used (0 = off).
+    fits_rejected : int
+        Fits the tracker's plausibility checks refused (0 for a tracker without checks).
     """
 
     time: np.ndarray
@@ -93,6 +95,7 @@ class Perception:
     novelty: np.ndarray | None = None
     trusted: np.ndarray | None = None
     max_novelty: float = 0.0
+    fits_rejected: int = 0
 
     def __post_init__(self) -> None:
         n = self.time.shape[0]
@@ -260,7 +263,8 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
                       iterations=np.asarray(iters, dtype=np.int32), features=feats,
                       feature_names=list(names), raw_level=level, seconds=seconds,
                       baseline=base, baseline_rows=base_rows, novelty=novelty, trusted=trusted,
-                      max_novelty=float(max_novelty))
+                      max_novelty=float(max_novelty),
+                      fits_rejected=int(getattr(tracker, "rejected", 0)))
 
 
 # ------------------------------------------------------------------------------------- HOAP-3
@@ -304,13 +308,13 @@ class HoapPlan:
 
 
 def gesture_law(library, robot, neutral_band=None
-                ) -> tuple[Callable[[float], tuple[str | None, float]], dict, dict]:
+                ) -> tuple[Callable[[float], tuple[str | None, float]], dict, object]:
     """The scheduler's law backed by the trajectory library.
 
     Parameters
     ----------
     library : TrajectoryLibrary
-    robot : pinocchio.Model
+    robot : emoreact.pipeline.hoap3.Robot
     neutral_band : (float, float), optional
         Override of the library's stored ``neutral_band`` (e.g. wider, for a network whose
         error on a neutral face exceeds the library's band); the 4–8 s law is unchanged.
@@ -319,30 +323,31 @@ def gesture_law(library, robot, neutral_band=None
     -------
     law : callable
         ``level -> (kind, duration)``: :func:`emoreact.pipeline.hoap3.gesture_for_level` with the
-        library's stored ``[trajectory]`` config; the duration is the verified trajectory's own
+        library's stored ``[trajectory]`` settings; the duration is the verified trajectory's own
         (longer than the law's where the library retimes a gesture that breaks a limit).
     cache : dict
         ``level -> Trajectory`` of every gesture decided, for :func:`plan_hoap3`.
-    cfg : dict
-        The ``[trajectory]`` config the law used.
+    settings : TrajectorySettings
+        The ``[trajectory]`` settings the law used.
     """
     from ..hoap3 import gesture_for_level, trajectory_for_level
 
-    cfg = dict(library.cfg)
+    settings = library.settings
     if neutral_band is not None and len(neutral_band):
-        cfg["neutral_band"] = [float(b) for b in neutral_band]
+        settings = settings.replace(neutral_band=[float(b) for b in neutral_band])
     cache: dict[float, object] = {}
 
     def law(level: float):
-        kind, _ = gesture_for_level(level, cfg)
+        kind, _ = gesture_for_level(level, settings)
         if kind is None:
             return None, 0.0
         if level not in cache:
             # rebuilt from the stored via points for exactly this level and re-verified (RNEA)
-            cache[level] = trajectory_for_level(robot, library.limits, library.plans, level, cfg)
+            cache[level] = trajectory_for_level(robot, library.limits, library.plans, level,
+                                                settings)
         return kind, float(cache[level].duration)
 
-    return law, cache, cfg
+    return law, cache, settings
 
 
 def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
@@ -358,7 +363,7 @@ def plan_hoap3(schedule: ReactionSchedule, cache: dict, library, robot) -> HoapP
     cache : dict
         ``level -> Trajectory`` from :func:`gesture_law` (verified, with ``report``).
     library : TrajectoryLibrary
-    robot : pinocchio.Model
+    robot : emoreact.pipeline.hoap3.Robot
 
     Returns
     -------
@@ -367,7 +372,7 @@ def plan_hoap3(schedule: ReactionSchedule, cache: dict, library, robot) -> HoapP
     from ..hoap3 import inverse_dynamics, rest_posture
 
     n, nv = schedule.n_frames, robot.nv
-    rest = rest_posture(robot, library.cfg)
+    rest = rest_posture(robot, library.settings)
     q = np.repeat(rest[None], n, axis=0)
     qd = np.zeros((n, nv))
     qdd = np.zeros((n, nv))

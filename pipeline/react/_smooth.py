@@ -19,11 +19,11 @@ import math
 import numpy as np
 
 from ..errors import ConfigError, InputError
+from ._settings import SMOOTHERS, ReactSettings
 
 __all__ = ["SMOOTHERS", "kalman_level", "exponential_level", "smooth_level"]
 
 #: Names accepted by ``[react] smoothing``.
-SMOOTHERS = ("kalman", "exponential", "none")
 
 LEVEL_MIN, LEVEL_MAX = 1.0, 5.0
 
@@ -143,30 +143,27 @@ def exponential_level(raw: np.ndarray, fps: float, tau: float = 0.3) -> np.ndarr
     return np.clip(out, LEVEL_MIN, LEVEL_MAX)
 
 
-def smooth_level(raw: np.ndarray, fps: float, cfg: dict) -> np.ndarray:
-    """Smooth a level trace with the filter named by ``cfg["smoothing"]``.
+def smooth_level(raw: np.ndarray, fps: float, settings: ReactSettings | None = None
+                 ) -> np.ndarray:
+    """Smooth a level trace with the filter ``settings.smoothing`` names.
 
     Parameters
     ----------
     raw : ndarray, shape (n_frames,)
     fps : float
-    cfg : dict
-        The ``[react]`` section: ``smoothing`` (one of :data:`SMOOTHERS`), ``kalman_q``,
-        ``kalman_r``, ``kalman_gate``, ``kalman_max_rejects``, ``exp_tau``.
+    settings : ReactSettings, optional
+        ``smoothing`` (one of :data:`SMOOTHERS`), ``kalman_q``, ``kalman_r``, ``kalman_gate``,
+        ``kalman_max_rejects``, ``exp_tau``. Default: ``ReactSettings()``.
 
     Returns
     -------
     ndarray, shape (n_frames,)
     """
-    kind = cfg.get("smoothing", "kalman")
-    if kind == "kalman":
-        return kalman_level(raw, fps, q=float(cfg.get("kalman_q", 2.0)),
-                            r=float(cfg.get("kalman_r", 0.25)),
-                            gate=float(cfg.get("kalman_gate", 3.0)),
-                            max_rejects=int(cfg.get("kalman_max_rejects", 4)))
-    if kind == "exponential":
-        return exponential_level(raw, fps, tau=float(cfg.get("exp_tau", 0.3)))
-    if kind == "none":
-        z = _check(raw, fps)
-        return np.clip(z, LEVEL_MIN, LEVEL_MAX)
-    raise ConfigError(f"[react] smoothing must be one of {', '.join(SMOOTHERS)}, got {kind!r}")
+    s = ReactSettings() if settings is None else settings
+    if s.smoothing == "kalman":
+        return kalman_level(raw, fps, q=float(s.kalman_q), r=float(s.kalman_r),
+                            gate=float(s.kalman_gate), max_rejects=int(s.kalman_max_rejects))
+    if s.smoothing == "exponential":
+        return exponential_level(raw, fps, tau=float(s.exp_tau))
+    z = _check(raw, fps)  # "none" (the settings admit no other value)
+    return np.clip(z, LEVEL_MIN, LEVEL_MAX)

@@ -34,14 +34,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..aam import AAMTracker, detect_faces, fit_aam, init_shape_from_box
+from ..aam import AAMTracker, fit_aam, init_shape_from_box
+from ._settings import ReactSettings
 
-__all__ = ["GuardedTracker", "TRACK_KEYS"]
-
-#: ``[react]`` keys the tracker reads.
-TRACK_KEYS = ("redetect_factor", "window", "size_ratio", "max_shift", "max_jump", "min_face",
-              "redetect_every", "lost_residual", "crop")
-
+__all__ = ["GuardedTracker"]
 
 def _diag(lm: np.ndarray) -> float:
     return float(np.linalg.norm(lm.max(axis=0) - lm.min(axis=0)))
@@ -53,15 +49,15 @@ class GuardedTracker(AAMTracker):
     Parameters
     ----------
     model : AAM
-    cfg : dict
-        ``redetect_factor`` (1.5), ``window`` (50), ``size_ratio`` (1.25), ``max_shift`` (0.15:
-        the largest centroid offset from where the box template puts the face in the last Haar
-        box, in box widths), ``max_jump`` (0.1: the largest centroid move between two frames,
-        in box widths), ``min_face`` (0.7: while a track exists the detector looks for faces at
-        least this fraction of its box), ``redetect_every``
-        (25, 0 = never), ``lost_residual`` (0.9: a fit worse than this is never a face),
-        ``crop`` (1.0: half-side of the fitting crop in units of the shape's size; 0 = whole
-        frame).
+    settings : ReactSettings, optional
+        Its tracking fields: ``redetect_factor`` (x the running median residual that triggers
+        re-detection), ``window`` (frames of that median), ``size_ratio``, ``max_shift`` (the
+        largest centroid offset from where the box template puts the face in the last Haar box,
+        in box widths), ``max_jump`` (the largest centroid move between two frames, in box
+        widths), ``min_face`` (while a track exists the detector looks for faces at least this
+        fraction of its box), ``redetect_every`` (0 = never), ``lost_residual`` (a fit worse
+        than this is never a face), ``crop`` (half-side of the fitting crop in units of the
+        shape's size; 0 = whole frame). Default: ``ReactSettings()``.
 
     Attributes
     ----------
@@ -75,19 +71,19 @@ class GuardedTracker(AAMTracker):
         Refits from the box template without the detector.
     """
 
-    def __init__(self, model, cfg: dict | None = None):
-        cfg = dict(cfg or {})
-        super().__init__(model, {"redetect_every": 0})
+    def __init__(self, model, settings: ReactSettings | None = None):
+        s = ReactSettings() if settings is None else settings
+        super().__init__(model, redetect_every=0)  # re-detection is decided here
         self.base_threshold = float(model.residual_threshold)
-        self.factor = float(cfg.get("redetect_factor", 1.5))
-        self.size_ratio = float(cfg.get("size_ratio", 1.25))
-        self.shift = float(cfg.get("max_shift", 0.15))
-        self.jump = float(cfg.get("max_jump", 0.1))
-        self.min_face = float(cfg.get("min_face", 0.7))
-        self.every = int(cfg.get("redetect_every", 25) or 0)
-        self.lost_residual = float(cfg.get("lost_residual", 0.9))
-        self.crop = float(cfg.get("crop", 1.0))
-        self._recent: deque[float] = deque(maxlen=int(cfg.get("window", 50)))
+        self.factor = float(s.redetect_factor)
+        self.size_ratio = float(s.size_ratio)
+        self.shift = float(s.max_shift)
+        self.jump = float(s.max_jump)
+        self.min_face = float(s.min_face)
+        self.every = int(s.redetect_every)
+        self.lost_residual = float(s.lost_residual)
+        self.crop = float(s.crop)
+        self._recent: deque[float] = deque(maxlen=int(s.window))
         self.box: np.ndarray | None = None
         self._anchor_now: dict | None = None
         self._since = 0
@@ -175,14 +171,15 @@ class GuardedTracker(AAMTracker):
         lowest residual wins.
         """
         self.detections += 1
-        opts = dict(self.model.meta.get("detector", {}))
+        detector = self.model.detector  # the cascade parameters the model was built with
         if self._anchor_now is not None:
             # a track exists: its face is about this big, so skip the cascade's small scales
             # (most of its windows) — about twice as fast on a 400x300 webcam frame
             side = min(gray.shape[:2])
-            opts["min_size_frac"] = max(float(opts.get("min_size_frac", 0.2)),
-                                        self.min_face * float(self._anchor_now["box"][2]) / side)
-        boxes = detect_faces(gray, **opts)
+            detector = replace(detector, min_size_frac=max(
+                float(detector.min_size_frac),
+                self.min_face * float(self._anchor_now["box"][2]) / side))
+        boxes = detector(gray)
         if len(boxes) == 0:
             return None, None
         big = boxes[0]

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import NoFaceError
+from ..xinren import XinrenSettings
 
 __all__ = ["XinrenPlan", "neutral_face", "imitate_face"]
 
@@ -104,8 +105,8 @@ def _hold_fill(landmarks: np.ndarray, face_found: np.ndarray, first: np.ndarray)
 
 
 def imitate_face(landmarks: np.ndarray, face_found: np.ndarray, smoothed: np.ndarray, fk, *,
-                 band: tuple[float, float], xcfg: dict, fps: float, rng: np.random.Generator,
-                 min_neutral: int = 5) -> XinrenPlan:
+                 band: tuple[float, float], xinren: XinrenSettings, fps: float,
+                 rng: np.random.Generator, min_neutral: int = 5) -> XinrenPlan:
     """XIN-REN servo series imitating the tracked face, and its similarity indicators.
 
     Parameters
@@ -119,13 +120,14 @@ def imitate_face(landmarks: np.ndarray, face_found: np.ndarray, smoothed: np.nda
         From :func:`emoreact.pipeline.xinren.load_fk`; its ``s0``/``c0`` are the robot's rest.
     band : (float, float)
         Neutral band.
-    xcfg : dict
-        The ``[xinren]`` section (IK options ``g``, ``window``, ``poly_degree``, ``solver``...;
-        simulator parameters; ``b_s``, ``b_t``, ``t_d`` of the indicators).
+    xinren : XinrenSettings
+        The IK options (``g``, ``window``, ``poly_degree``, ``solver``...), the simulator
+        (``simulator``) and the indicators' ``b_s``, ``b_t``, ``t_d`` — usually the settings the
+        FK model was fitted with (:func:`emoreact.pipeline.xinren.fitted_settings`).
     fps : float
         Video frame rate (the simulator's time step is 1 / fps).
     rng : numpy.random.Generator
-        The simulator's tracking noise and head motion.
+        The simulator's tracking noise and head motion (stream ``"react.xinren"``).
     min_neutral : int
 
     Returns
@@ -141,7 +143,7 @@ def imitate_face(landmarks: np.ndarray, face_found: np.ndarray, smoothed: np.nda
     # the IK (and its servo-trajectory predictor, Eq. 11-13) sees the face frames only; on the
     # frames between, the commands are held exactly (before the first face: the rest C0)
     seen = np.flatnonzero(found)
-    solved = np.asarray(X.imitate(fk, targets[seen], xcfg), dtype=np.float64)
+    solved = np.asarray(X.imitate(fk, targets[seen], xinren), dtype=np.float64)
     servos = np.empty((found.size, solved.shape[1]))
     last = np.asarray(fk.c0, dtype=np.float64)
     k = 0
@@ -150,10 +152,10 @@ def imitate_face(landmarks: np.ndarray, face_found: np.ndarray, smoothed: np.nda
             last = solved[k]
             k += 1
         servos[t] = last
-    sim = X.FaceRobotSimulator(X.SimulatorParams.from_config(xcfg), rng)
+    sim = X.FaceRobotSimulator(xinren.simulator, rng)
     robot = sim.run(servos, 1.0 / fps, fk.s0)["aligned"]
-    metrics = X.similarity_metrics(targets, robot, servos, float(xcfg.get("b_s", 0.3)),
-                                   float(xcfg.get("b_t", 0.5)), float(xcfg.get("t_d", 10.0)))
+    metrics = X.similarity_metrics(targets, robot, servos, float(xinren.b_s), float(xinren.b_t),
+                                   float(xinren.t_d))
     return XinrenPlan(servos=servos, targets=np.asarray(targets, np.float32),
                       robot=np.asarray(robot, np.float32), neutral68=neutral.astype(np.float32),
                       neutral_frames=n_used, metrics={k: float(v) for k, v in metrics.items()})

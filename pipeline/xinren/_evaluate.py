@@ -1,5 +1,8 @@
-"""The seed's experiments on the simulator: Algorithm 1 collection, the FK comparison (Tables
-II-IV, Fig. 4) and the IK / imitation evaluation (Figs. 5-8, Table V).
+"""The stage's three runs, the seed's experiments on the simulator: Algorithm 1 collection
+(:func:`collect_samples`), the FK comparison of Tables II-IV and Fig. 4 (:func:`fit_fk`) and the
+IK / imitation evaluation of Figs. 5-8 and Table V (:func:`evaluate_imitation`). Each takes its
+inputs, :class:`XinrenSettings` and a random generator and returns a result that writes itself
+(:mod:`._study`).
 
 Comparators of Table V (simplified, each on the same data and the same sequences):
 
@@ -23,16 +26,18 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import differential_evolution
 
-from ..errors import ConfigError, InputError
-from ._fk import FK_KINDS, FKModel, _lstsq, fit_fk
-from ._ik import ik_config, imitate, predictor_weights, solve_ik, solve_ik_batch
-from ._layout import FACE_H, FACE_W, NOSE_TIP, REGIONS, retarget_68_to_48
+from ..errors import ConfigError
+from ._fk import FK_KINDS, FKModel, _lstsq, fit_fk_model
+from ._ik import imitate, predictor_weights, solve_ik, solve_ik_batch
+from ._layout import FACE_H, FACE_W, REGIONS, retarget_68_to_48
 from ._metrics import fk_deviations, rmse_c, similarity_metrics
 from ._sequences import animator_sequences, performer_sequences
-from ._simulator import FaceRobotSimulator, SimulatorParams
+from ._settings import XinrenSettings
+from ._simulator import FaceRobotSimulator
+from ._study import FKModelSet, FKStudy, ImitationStudy, PerformerSeries, XinrenSamples
 
-__all__ = ["collect_samples", "evaluate_fk", "fit_jaeckel", "run_method", "evaluate_imitation",
-           "METHODS", "FK_LABELS"]
+__all__ = ["collect_samples", "fit_fk", "evaluate_imitation", "fit_jaeckel", "run_method",
+           "fk_tables", "METHODS", "FK_LABELS"]
 
 FK_LABELS = {"energy": "Our proposed model (energy)", "linear": "Linear model",
              "bp": "BP model [33]", "cubic": "Cubic polynomial model"}
@@ -40,39 +45,58 @@ METHODS = ("jaeckel", "trovato", "habib", "proposed")
 METHOD_LABELS = {"jaeckel": "Jaeckel method [7] (linear)", "trovato": "Trovato method [13] (cubic)",
                  "habib": "Habib method [14] (NN + genetic)", "proposed": "Our proposed method"}
 
+Progress = Callable[..., object]  # ``progress(iterable, total=, desc=)`` -> iterable, as RunContext
+
+
+def _say(progress: Progress | None):
+    return progress or (lambda it, **kw: it)
+
 
 # -------------------------------------------------------------------------------- collection
 
 
-def collect_samples(params: SimulatorParams, rng: np.random.Generator, n_samples: int,
-                    rest_frames: int = 30, fps: float = 10.0,
-                    progress: Callable | None = None) -> dict[str, np.ndarray]:
-    """Algorithm 1: random servo vectors, each held for one camera frame, and their shapes.
+def collect_samples(*, settings: XinrenSettings, rng: np.random.Generator,
+                    progress: Progress | None = None) -> XinrenSamples:
+    """Algorithm 1: ``settings.samples`` random servo vectors, each held for one camera frame,
+    and the shapes the tracker sees, on the simulator of ``settings.simulator``.
+
+    ``S0`` is the mean of ``rest_frames`` tracked rest frames (:meth:`~FaceRobotSimulator.
+    estimate_rest_shape`); line 5 of Algorithm 1 draws ``c_j = 255 x rand``, sent as whole counts.
+
+    Parameters
+    ----------
+    settings : XinrenSettings
+        ``samples``, ``rest_frames``, ``collect_fps`` and ``simulator``.
+    rng : numpy.random.Generator
+        The servo draws, tracking noise and head motion (stream ``"xinren.collect"``).
+    progress : callable, optional
+        ``progress(iterable, total=, desc=)`` wrapping the collection blocks.
 
     Returns
     -------
-    dict
-        ``servo`` (K, 7) commanded counts, ``effective`` (K, 7), ``shape`` (K, 48, 2) tracked and
-        aligned to ``s0``, ``raw`` (K, 48, 2) tracked, ``true`` (K, 48, 2) noise- and head-motion
-        free, ``s0`` (48, 2), ``c0`` (7,).
+    XinrenSamples
+        ``servo`` (K, 7), ``shape`` (K, 48, 2) aligned to ``s0`` (48, 2), ``c0`` (7,), ...
     """
-    if n_samples < 1:
-        raise ConfigError(f"[xinren] samples must be >= 1, got {n_samples}")
-    if fps <= 0:
-        raise ConfigError("[xinren] collect_fps must be > 0")
-    sim = FaceRobotSimulator(params, rng)
-    s0 = sim.estimate_rest_shape(rest_frames, 1.0 / fps)
+    t0 = time.perf_counter()
+    dt = 1.0 / float(settings.collect_fps)
+    n = int(settings.samples)
+    sim = FaceRobotSimulator(settings.simulator, rng)
+    s0 = sim.estimate_rest_shape(int(settings.rest_frames), dt)
     sim.reset()
     # line 5 of Algorithm 1: c_j <- 255 x rand, sent as whole counts
-    servo = np.floor(rng.random((n_samples, 7)) * 256.0).clip(0, 255)
+    servo = np.floor(rng.random((n, 7)) * 256.0).clip(0, 255)
     chunks = []
     step = 2500
-    blocks = range(0, n_samples, step)
-    for lo in (progress(blocks, total=len(blocks), desc="collect") if progress else blocks):
-        chunks.append(sim.run(servo[lo:lo + step], 1.0 / fps, s0))
+    blocks = range(0, n, step)
+    for lo in _say(progress)(blocks, total=len(blocks), desc="collect"):
+        chunks.append(sim.run(servo[lo:lo + step], dt, s0))
     out = {k: np.concatenate([c[k] for c in chunks]) for k in ("effective", "true", "raw", "aligned")}
-    return {"servo": servo, "effective": out["effective"], "shape": out["aligned"],
-            "raw": out["raw"], "true": out["true"], "s0": s0, "c0": params.rest.copy()}
+    f32 = lambda a: a.astype(np.float32)  # noqa: E731  (as the artefact stores them)
+    return XinrenSamples(servo=f32(servo), shape=f32(out["aligned"]), s0=s0, c0=sim.rest,
+                         effective=f32(out["effective"]), raw=f32(out["raw"]),
+                         true=f32(out["true"]), simulator=settings.simulator,
+                         collect_fps=float(settings.collect_fps), settings=settings,
+                         seconds=time.perf_counter() - t0)
 
 
 # ----------------------------------------------------------------------------------- FK study
@@ -85,23 +109,13 @@ def fit_jaeckel(c: np.ndarray, s: np.ndarray, s0: np.ndarray) -> np.ndarray:
     return _lstsq(np.c_[np.ones(len(ds)), ds], np.asarray(c, dtype=float))
 
 
-def evaluate_fk(c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray,
-                rng: np.random.Generator, n_partitions: int = 10, n_train: int = 10000,
-                n_test: int = 500, fk_cfg: dict | None = None,
-                progress: Callable | None = None) -> dict:
-    """Table II-IV and Fig. 4: every FK model on random train/test partitions.
-
-    Returns
-    -------
-    dict
-        ``shape_dev`` (4, R, q), ``position_dev`` (4, R, 48), ``x_dev``/``y_dev`` (4, R, 48) px,
-        ``fit_seconds`` (4, R), ``kinds`` (4,), ``partitions`` (R, n_train + n_test) indices,
-        and the rows of ``table2``, ``table3``, ``table4`` (lists of dict).
-    """
+def _partitions(c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray,
+                rng: np.random.Generator, st: XinrenSettings,
+                progress: Progress | None) -> dict[str, np.ndarray]:
+    """Every FK model on ``partitions`` random train/test partitions (Tables II-IV, Fig. 4)."""
     k = len(c)
-    if n_partitions < 2:
-        raise ConfigError("[xinren] partitions must be >= 2 (the t-tests need pairs)")
-    if n_train < 130 or n_test < 1 or n_train + n_test > k:
+    n_partitions, n_train, n_test = int(st.partitions), int(st.n_train), int(st.n_test)
+    if n_train + n_test > k:
         raise ConfigError(f"[xinren] train {n_train} + test {n_test} samples do not fit in the "
                           f"{k} collected samples (train must be >= 130)")
     kinds = list(FK_KINDS)
@@ -112,26 +126,63 @@ def evaluate_fk(c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray,
     y_dev = np.zeros((m, r, 48))
     secs = np.zeros((m, r))
     parts = np.zeros((r, n_train + n_test), dtype=np.int64)
-    loop = range(r)
-    for p in (progress(loop, total=r, desc="fk partitions") if progress else loop):
+    for p in _say(progress)(range(r), total=r, desc="fk partitions"):
         perm = rng.permutation(k)[: n_train + n_test]
         parts[p] = perm
         tr, te = perm[:n_train], perm[n_train:]
         for i, kind in enumerate(kinds):
             t0 = time.perf_counter()
-            model = fit_fk(kind, c[tr], s[tr], s0, c0, rng=rng, cfg=fk_cfg)
+            model = fit_fk_model(kind, c[tr], s[tr], s0, c0, rng=rng, settings=st)
             secs[i, p] = time.perf_counter() - t0
             dev = fk_deviations(s[te], model.predict(c[te]))
             shape_dev[i, p], pos_dev[i, p] = dev["shape"], dev["position"]
             x_dev[i, p], y_dev[i, p] = dev["x"], dev["y"]
-    res = {"kinds": np.array(kinds), "shape_dev": shape_dev, "position_dev": pos_dev,
-           "x_dev": x_dev, "y_dev": y_dev, "fit_seconds": secs, "partitions": parts}
-    res.update(fk_tables(res))
-    return res
+    return {"shape_dev": shape_dev, "position_dev": pos_dev, "x_dev": x_dev, "y_dev": y_dev,
+            "fit_seconds": secs, "partitions": parts, "kinds": np.array(kinds)}
 
 
-def fk_tables(res: dict) -> dict:
-    """Rows of Tables II, III, IV from :func:`evaluate_fk`'s arrays."""
+def fit_fk(*, samples: XinrenSamples, settings: XinrenSettings, rng: np.random.Generator,
+           progress: Progress | None = None) -> FKStudy:
+    """The FK study: every model of :data:`FK_KINDS` on random train/test partitions (Tables
+    II-IV, Fig. 4: Eq. 19's deviations, paired t-tests), then each fitted on all samples, and the
+    Jaeckel comparator's inverse map.
+
+    Parameters
+    ----------
+    samples : XinrenSamples
+        From :func:`collect_samples` or :meth:`XinrenSamples.read`.
+    settings : XinrenSettings
+        ``partitions``, ``n_train``, ``n_test`` and the BP network's ``bp_*``.
+    rng : numpy.random.Generator
+        Partitions and BP initial weights (stream ``"xinren.fit_fk"``).
+    progress : callable, optional
+
+    Returns
+    -------
+    FKStudy
+
+    Raises
+    ------
+    ConfigError
+        ``n_train + n_test`` exceeds the samples.
+    """
+    t0 = time.perf_counter()
+    c, s, s0, c0 = samples.fit_arrays()
+    evaluation = _partitions(c, s, s0, c0, rng, settings, progress)
+    tables = fk_tables(evaluation)
+    models, fit_secs = {}, {}
+    for kind in FK_KINDS:
+        t1 = time.perf_counter()
+        models[kind] = fit_fk_model(kind, c, s, s0, c0, rng=rng, settings=settings)
+        fit_secs[kind] = time.perf_counter() - t1
+    fks = FKModelSet(models, fit_jaeckel(c, s, s0), samples.simulator)
+    return FKStudy(models=fks, evaluation=evaluation, **tables, final_fit_seconds=fit_secs,
+                   settings=settings, inputs=() if samples.path is None else (samples.path,),
+                   seconds=time.perf_counter() - t0)
+
+
+def fk_tables(res: dict[str, np.ndarray]) -> dict[str, list[dict]]:
+    """Rows of Tables II, III, IV from the partition study's arrays (:attr:`FKStudy.evaluation`)."""
     kinds = list(res["kinds"])
     shape, pos = res["shape_dev"], res["position_dev"]
     table2 = []
@@ -186,124 +237,143 @@ def _point_list(idx: list[int]) -> str:
 
 
 def _habib_frame(fk: FKModel, target: np.ndarray, x0: np.ndarray, rng: np.random.Generator,
-                 cfg: dict) -> np.ndarray:
+                 st: XinrenSettings) -> np.ndarray:
     tgt = target.reshape(-1)
 
     def cost(x: np.ndarray) -> np.ndarray:  # vectorised: x is (7, S)
         r = fk.predict_flat(np.atleast_2d(x.T)) - tgt
         return np.sum(r * r, axis=1)
 
-    pop = int(cfg.get("habib_popsize", 6)) * 7
+    pop = int(st.habib_popsize) * 7
     init = np.clip(x0 + rng.normal(0, 25.0, (pop, 7)), 0, 255)
     init[0] = np.clip(x0, 0, 255)
     res = differential_evolution(cost, [(0.0, 255.0)] * 7, init=init, vectorized=True,
-                                 maxiter=int(cfg.get("habib_generations", 25)), polish=False,
+                                 maxiter=int(st.habib_generations), polish=False,
                                  rng=rng, tol=1e-8, updating="deferred")
     return np.clip(res.x, 0, 255)
 
 
-def run_method(method: str, models: dict, targets48: np.ndarray, ik_cfg: dict,
-               rng: np.random.Generator, cfg: dict | None = None) -> np.ndarray:
-    """Servo sequence (T, 7) for one performer series by one of :data:`METHODS`."""
-    cfg = dict(cfg or {})
-    s0 = models["energy"].s0
+def _jaeckel(fks: FKModelSet, targets48: np.ndarray) -> np.ndarray:
+    ds = targets48.reshape(len(targets48), -1) - fks["energy"].s0.reshape(-1)
+    return np.clip(np.c_[np.ones(len(ds)), ds] @ fks.jaeckel, 0, 255)
+
+
+def run_method(method: str, fks: FKModelSet, targets48: np.ndarray, settings: XinrenSettings,
+               rng: np.random.Generator) -> np.ndarray:
+    """Servo sequence (T, 7) for one performer series (T, 48, 2) by one of :data:`METHODS`.
+
+    ``proposed`` is Algorithm 2 (:func:`imitate`) with the energy model; the comparators are
+    described in the module docstring (``habib`` draws from ``rng``).
+    """
     if method == "proposed":
-        return imitate(models["energy"], targets48, ik_cfg)
+        return imitate(fks["energy"], targets48, settings)
     if method == "jaeckel":
-        ds = targets48.reshape(len(targets48), -1) - s0.reshape(-1)
-        return np.clip(np.c_[np.ones(len(ds)), ds] @ models["jaeckel"], 0, 255)
+        return _jaeckel(fks, targets48)
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
     out = np.empty((len(targets48), 7))
-    prev = models["energy"].c0.copy()
-    one = ik_config({**ik_cfg, "solver": "lbfgsb"})
+    prev = fks["energy"].c0.copy()
+    one = settings.replace(solver="lbfgsb")
     for t in range(len(targets48)):
         if method == "trovato":
-            c, _ = solve_ik(models["cubic"], targets48[t], None, 1.0, prev, one)
-        elif method == "habib":
-            c = _habib_frame(models["bp"], targets48[t], prev, rng, cfg)
+            c, _ = solve_ik(fks["cubic"], targets48[t], None, 1.0, prev, one)
         else:
-            raise ConfigError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+            c = _habib_frame(fks["bp"], targets48[t], prev, rng, settings)
         out[t] = prev = c
     return out
 
 
-def _t1_solve(method: str, models: dict, targets: np.ndarray, phis: np.ndarray, g: float,
-              ik_cfg: dict, rng: np.random.Generator, cfg: dict) -> np.ndarray:
-    s0 = models["energy"].s0
+def _t1_solve(method: str, fks: FKModelSet, targets: np.ndarray, phis: np.ndarray, g: float,
+              st: XinrenSettings, rng: np.random.Generator) -> np.ndarray:
     if method == "proposed":
-        return solve_ik_batch(models["energy"], targets, phis, g, phis, ik_cfg)
+        return solve_ik_batch(fks["energy"], targets, phis, g, phis, st)
     if method == "jaeckel":
-        ds = targets.reshape(len(targets), -1) - s0.reshape(-1)
-        return np.clip(np.c_[np.ones(len(ds)), ds] @ models["jaeckel"], 0, 255)
+        return _jaeckel(fks, targets)
     if method == "trovato":
-        one = ik_config({**ik_cfg, "solver": "lbfgsb"})
-        return solve_ik_batch(models["cubic"], targets, None, 1.0, phis, one)
-    return np.array([_habib_frame(models["bp"], targets[i], phis[i], rng, cfg)
+        return solve_ik_batch(fks["cubic"], targets, None, 1.0, phis, st.replace(solver="lbfgsb"))
+    return np.array([_habib_frame(fks["bp"], targets[i], phis[i], rng, st)
                      for i in range(len(targets))])
 
 
-def evaluate_imitation(models: dict, params: SimulatorParams, rng: np.random.Generator,
-                       cfg: dict, progress: Callable | None = None,
-                       performer: list[dict] | None = None) -> dict:
-    """Figs. 5-8 and Table V on the simulator.
+def evaluate_imitation(*, models: FKModelSet, settings: XinrenSettings,
+                       rng: np.random.Generator, performer: PerformerSeries | None = None,
+                       progress: Progress | None = None) -> ImitationStudy:
+    """The imitation study on the simulator: Figs. 5-8 and Table V.
+
+    The animators' servo sequences are played on the simulator; ``test_moments`` random moments
+    of them (after the first ``window`` frames) form the test set T1, solved from the trajectory
+    predictor's ``Phi*`` (Eq. 11-13) for every ``g`` of ``g_sweep`` (Fig. 6) and by the four
+    methods (Figs. 5, 8), and by the paper's penalty solver against L-BFGS-B. The performer
+    series are retargeted (:func:`retarget_68_to_48`) and imitated by Algorithm 2 for every
+    ``g`` (Fig. 7) and by the four methods (Table V: ``G^S``, ``G^T``, ``G^D``).
 
     Parameters
     ----------
-    models : dict
-        ``energy``, ``cubic``, ``bp`` :class:`FKModel` and ``jaeckel`` (97, 7) inverse map.
-    params : SimulatorParams
+    models : FKModelSet
+        ``energy``, ``cubic``, ``bp`` FK models and the Jaeckel map (:attr:`FKStudy.models` or
+        :meth:`FKModelSet.read`); their ``simulator`` (else ``settings.simulator``) plays the
+        servos.
+    settings : XinrenSettings
+        ``g``, ``window``, ``poly_degree``, ``solver`` and its options, ``g_sweep``,
+        ``test_moments``, ``performer_*``, ``animator_per_category``, ``imitate_fps``, ``b_s``,
+        ``b_t``, ``t_d``, ``paper_solver_moments``, ``habib_*``.
     rng : numpy.random.Generator
-    cfg : dict
-        The ``[xinren]`` section (``g``, ``window``, ``poly_degree``, ``g_sweep``, ``test_moments``,
-        ``performer_series``, ``animator_per_category``, ``imitate_fps``, ``b_s``, ``b_t``,
-        ``t_d``, ``paper_solver_moments``...).
-    performer : list of dict, optional
-        Performer series (``landmarks68``, ``neutral68``, ``category``) to use instead of the
-        generated ones (e.g. from features.h5).
+        Animator and performer sequences, T1, the simulator's noise, the Habib search (stream
+        ``"xinren.imitate"``).
+    performer : PerformerSeries, optional
+        Series to imitate instead of ``performer_series`` generated ones (e.g.
+        :meth:`PerformerSeries.from_features`).
+    progress : callable, optional
 
     Returns
     -------
-    dict of arrays and table rows (see the CLI for the artefact layout).
+    ImitationStudy
+
+    Raises
+    ------
+    ConfigError
+        ``test_moments`` exceeds the animator moments.
     """
-    ik_cfg = ik_config(cfg)
-    d = ik_cfg["window"]
-    fps = float(cfg.get("imitate_fps", 30.0))
-    sim = FaceRobotSimulator(params, rng)
-    s0 = models["energy"].s0
-    say = progress or (lambda it, **kw: it)
+    t_start = time.perf_counter()
+    st = settings
+    d = int(st.window)
+    g_ik = float(st.g)
+    fps = float(st.imitate_fps)
+    sim = FaceRobotSimulator(models.simulator or st.simulator, rng)
+    energy = models["energy"]
+    s0 = energy.s0
+    say = _say(progress)
 
     # --- animator sequences and the test set T1 (Fig. 5, 6, 8)
-    anim = animator_sequences(params.rest, rng, int(cfg.get("animator_per_category", 5)), fps)
+    anim = animator_sequences(sim.rest, rng, int(st.animator_per_category), fps)
     for a in anim:
         sim.reset()
         a["shape"] = sim.run(a["servos"], 1.0 / fps, s0)["aligned"]
     cand = [(i, t) for i, a in enumerate(anim) for t in range(d, len(a["servos"]))]
-    m = int(cfg.get("test_moments", 500))
+    m = int(st.test_moments)
     if not 1 <= m <= len(cand):
         raise ConfigError(f"[xinren] test_moments must be in 1..{len(cand)}, got {m}")
     pick = rng.choice(len(cand), m, replace=False)
     tg = np.array([anim[cand[p][0]]["shape"][cand[p][1]] for p in pick])
     ct = np.array([anim[cand[p][0]]["servos"][cand[p][1]] for p in pick])
     hist = np.array([anim[cand[p][0]]["servos"][cand[p][1] - d:cand[p][1]][::-1] for p in pick])
-    w = predictor_weights(d, ik_cfg["poly_degree"])
+    w = predictor_weights(d, int(st.poly_degree))
     phis = np.clip(np.einsum("k,nkj->nj", w, hist), 0, 255)
-    sweep = [float(g) for g in cfg.get("g_sweep", [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])]
+    sweep = [float(g) for g in st.g_sweep]
     t1_sweep = np.zeros((len(sweep), 7))
     for gi, g in enumerate(say(sweep, total=len(sweep), desc="T1 g sweep")):
-        t1_sweep[gi] = rmse_c(solve_ik_batch(models["energy"], tg, phis, g, phis, ik_cfg), ct)
+        t1_sweep[gi] = rmse_c(solve_ik_batch(energy, tg, phis, g, phis, st), ct)
     t1_methods = np.zeros((len(METHODS), 7))
     for mi, method in enumerate(METHODS):
-        t1_methods[mi] = rmse_c(_t1_solve(method, models, tg, phis, ik_cfg["g"], ik_cfg, rng, cfg),
-                                ct)
-    n_paper = min(int(cfg.get("paper_solver_moments", 100)), m)
-    pen = ik_config({**ik_cfg, "solver": "penalty"})
+        t1_methods[mi] = rmse_c(_t1_solve(method, models, tg, phis, g_ik, st, rng), ct)
+    n_paper = min(int(st.paper_solver_moments), m)
     t0 = time.perf_counter()
-    pen_out = solve_ik_batch(models["energy"], tg[:n_paper], phis[:n_paper], ik_cfg["g"],
-                             phis[:n_paper], pen)
+    pen_out = solve_ik_batch(energy, tg[:n_paper], phis[:n_paper], g_ik, phis[:n_paper],
+                             st.replace(solver="penalty"))
     pen_secs = time.perf_counter() - t0
-    lb = ik_config({**ik_cfg, "solver": "lbfgsb"})
+    lb = st.replace(solver="lbfgsb")
     t0 = time.perf_counter()
-    lb_out = solve_ik_batch(models["energy"], tg[:n_paper], phis[:n_paper], ik_cfg["g"],
-                            phis[:n_paper], lb)
+    lb_out = solve_ik_batch(energy, tg[:n_paper], phis[:n_paper], g_ik, phis[:n_paper], lb)
     lb_secs = time.perf_counter() - t0
     solver_rows = [
         {"solver": "penalty (Eq. 15-17, gradient descent)", "moments": n_paper,
@@ -318,14 +388,16 @@ def evaluate_imitation(models: dict, params: SimulatorParams, rng: np.random.Gen
 
     # --- performer series (Fig. 7, Table V)
     if performer is None:
-        performer = performer_sequences(rng, int(cfg.get("performer_series", 20)), fps,
-                                        float(cfg.get("performer_jitter", 0.01)),
-                                        float(cfg.get("performer_head_roll_deg", 1.0)),
-                                        int(cfg.get("performer_subject", 0)))
+        series = performer_sequences(rng, int(st.performer_series), fps,
+                                     float(st.performer_jitter),
+                                     float(st.performer_head_roll_deg),
+                                     int(st.performer_subject))
+    else:
+        series = list(performer.series)
     targets = []
-    for p in performer:
+    for p in series:
         targets.append(retarget_68_to_48(p["landmarks68"], p["neutral68"], robot_neutral=s0))
-    b = (float(cfg.get("b_s", 0.3)), float(cfg.get("b_t", 0.5)), float(cfg.get("t_d", 10.0)))
+    b = (float(st.b_s), float(st.b_t), float(st.t_d))
 
     def indicators(servos_list: list[np.ndarray]) -> np.ndarray:
         vals = []
@@ -339,7 +411,8 @@ def evaluate_imitation(models: dict, params: SimulatorParams, rng: np.random.Gen
     sweep_ind = np.zeros((len(sweep), len(targets), 3))
     sweep_servo_sd = np.zeros((len(sweep), 7))
     for gi, g in enumerate(say(sweep, total=len(sweep), desc="performer g sweep")):
-        outs = [imitate(models["energy"], t, {**ik_cfg, "g": g}) for t in targets]
+        st_g = st.replace(g=g)
+        outs = [imitate(energy, t, st_g) for t in targets]
         sweep_ind[gi] = indicators(outs)
         sweep_servo_sd[gi] = np.mean([np.abs(np.diff(o, axis=0)).mean(axis=0) for o in outs],
                                      axis=0)
@@ -348,7 +421,7 @@ def evaluate_imitation(models: dict, params: SimulatorParams, rng: np.random.Gen
     method_secs = np.zeros(len(METHODS))
     for mi, method in enumerate(say(METHODS, total=len(METHODS), desc="Table V methods")):
         t0 = time.perf_counter()
-        outs = [run_method(method, models, t, ik_cfg, rng, cfg) for t in targets]
+        outs = [run_method(method, models, t, st, rng) for t in targets]
         method_secs[mi] = time.perf_counter() - t0
         method_servos[method] = outs
         method_ind[mi] = indicators(outs)
@@ -360,14 +433,18 @@ def evaluate_imitation(models: dict, params: SimulatorParams, rng: np.random.Gen
                "frames_per_s": n_frames / max(method_secs[i], 1e-9)}
               for i, mm in enumerate(METHODS)]
     lengths = np.array([len(t) for t in targets])
-    return {
+    arrays = {
         "g_sweep": np.array(sweep), "t1_rmse_c_sweep": t1_sweep, "t1_rmse_c_methods": t1_methods,
         "t1_servo_true": ct, "t1_targets": tg, "t1_phi": phis,
         "performer_indicators_sweep": sweep_ind, "performer_servo_speed_sweep": sweep_servo_sd,
         "performer_indicators_methods": method_ind, "performer_lengths": lengths,
-        "performer_categories": np.array([p["category"] for p in performer]),
+        "performer_categories": np.array([p["category"] for p in series]),
         "performer_targets": np.concatenate(targets),
         "performer_servos_proposed": np.concatenate(method_servos["proposed"]),
-        "methods": np.array(METHODS), "table5": table5, "solver_rows": solver_rows,
+        "methods": np.array(METHODS),
         "animator_categories": np.array([a["category"] for a in anim]),
     }
+    sources = (models.path, None if performer is None else performer.path)
+    inputs = tuple(p for p in sources if p is not None)
+    return ImitationStudy(arrays=arrays, table5=table5, solver_rows=solver_rows, settings=st,
+                          inputs=inputs, seconds=time.perf_counter() - t_start)

@@ -32,8 +32,9 @@ from scipy.optimize import minimize
 
 from ..errors import ArtefactError, ConfigError, InputError
 from ._layout import N_POINTS
+from ._settings import XinrenSettings
 
-__all__ = ["FKModel", "FK_KINDS", "fit_fk", "energy_features", "check_samples"]
+__all__ = ["FKModel", "FK_KINDS", "fit_fk_model", "energy_features", "check_samples"]
 
 FK_KINDS = ("energy", "linear", "bp", "cubic")
 _ETA = 1e-8
@@ -284,30 +285,31 @@ def _fit_bp(x: np.ndarray, ds: np.ndarray, rng: np.random.Generator, hidden: int
             "comps": comps}
 
 
-def fit_fk(kind: str, c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray,
-           rng: np.random.Generator | None = None, cfg: dict | None = None) -> FKModel:
-    """Fit one FK model on samples.
+def fit_fk_model(kind: str, c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray, *,
+                 rng: np.random.Generator | None = None,
+                 settings: XinrenSettings | None = None) -> FKModel:
+    """Fit one FK model on samples (the energy model: Eq. 5-7; the comparators of Table II).
 
     Parameters
     ----------
     kind : {"energy", "linear", "bp", "cubic"}
     c : ndarray, shape (K, 7)
-        Commanded servo vectors.
+        Commanded servo vectors, K >= 130.
     s : ndarray, shape (K, 48, 2)
         Aligned tracked shapes.
     s0 : ndarray, shape (48, 2)
     c0 : ndarray, shape (7,)
     rng : numpy.random.Generator, optional
         Initial weights of the BP network (required for ``"bp"``).
-    cfg : dict, optional
-        ``bp_hidden`` (24), ``bp_components`` (16), ``bp_max_iter`` (300), ``bp_l2`` (1e-5).
+    settings : XinrenSettings, optional
+        The BP network's ``bp_hidden``, ``bp_components``, ``bp_max_iter``, ``bp_l2`` (default
+        the ``[xinren]`` defaults); the other models have no options.
 
     Returns
     -------
     FKModel
     """
     c, s = check_samples(c, s)
-    cfg = dict(cfg or {})
     s0 = np.asarray(s0, dtype=float)
     c0 = np.asarray(c0, dtype=float)
     if c.shape[0] < 130:
@@ -326,12 +328,9 @@ def fit_fk(kind: str, c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarr
     elif kind == "bp":
         if rng is None:
             raise ConfigError("the BP model needs a random generator for its initial weights")
-        hidden = int(cfg.get("bp_hidden", 24))
-        n_comp = int(cfg.get("bp_components", 16))
-        if hidden < 1 or not 1 <= n_comp <= ds.shape[1]:
-            raise ConfigError("[xinren] bp_hidden must be >= 1 and bp_components in 1..96")
-        params = _fit_bp(x, ds, rng, hidden, n_comp, int(cfg.get("bp_max_iter", 300)),
-                         float(cfg.get("bp_l2", 1e-5)))
+        st = XinrenSettings() if settings is None else settings
+        params = _fit_bp(x, ds, rng, int(st.bp_hidden), int(st.bp_components),
+                         int(st.bp_max_iter), float(st.bp_l2))
     else:
         raise ConfigError(f"unknown FK model kind {kind!r} (known: {', '.join(FK_KINDS)})")
     return FKModel(kind, s0, c0, params)

@@ -46,34 +46,10 @@ from scipy.optimize import minimize
 from ..errors import ConfigError, InputError
 from ._fk import FKModel
 from ._layout import N_POINTS
+from ._settings import IK_SOLVERS, XinrenSettings
 
-__all__ = ["IK_SOLVERS", "ik_config", "predictor_weights", "predict_servo", "ik_objective",
-           "solve_ik", "solve_ik_batch", "imitate"]
-
-IK_SOLVERS = ("gn", "lbfgsb", "penalty")
-
-_IK_DEFAULTS = {"g": 0.6, "poly_degree": 1, "shape_scale": 1.0, "servo_scale": 5.0, "window": 10, "solver": "gn", "gn_max_iter": 50, "gn_tol": 1e-2, "sqrt_eta": 1e-2, "gamma": 0.1,
-                "epsilon": 1e-4, "max_penalty_rounds": 12, "max_inner": 2000, "feas_tol": 1e-3,
-                "lbfgsb_max_iter": 200}
-
-
-def ik_config(cfg: dict | None = None) -> dict:
-    """Resolve and validate the IK options (``g``, ``poly_degree`` P, ``window`` d, ``solver``...)."""
-    out = dict(_IK_DEFAULTS)
-    out.update({k: v for k, v in (cfg or {}).items() if k in _IK_DEFAULTS})
-    g = float(out["g"])
-    if not np.isfinite(g) or not 0.0 <= g <= 1.0:
-        raise ConfigError(f"[xinren] g must lie in [0, 1], got {out['g']!r}")
-    d, p = int(out["window"]), int(out["poly_degree"])
-    if p < 0 or d < p + 1:
-        raise ConfigError(f"[xinren] need window d >= poly_degree P + 1 (got d={d}, P={p})")
-    if out["solver"] not in IK_SOLVERS:
-        raise ConfigError(f"[xinren] solver must be one of {', '.join(IK_SOLVERS)}, "
-                          f"got {out['solver']!r}")
-    if float(out["gamma"]) <= 0 or float(out["epsilon"]) <= 0:
-        raise ConfigError("[xinren] gamma and epsilon must be > 0")
-    out.update(g=g, window=d, poly_degree=p)
-    return out
+__all__ = ["IK_SOLVERS", "predictor_weights", "predict_servo", "ik_objective", "solve_ik",
+           "solve_ik_batch", "imitate"]
 
 
 def predictor_weights(d: int, p: int) -> np.ndarray:
@@ -137,20 +113,21 @@ def _safe_start(fk: FKModel, x0: np.ndarray) -> np.ndarray:
     return x
 
 
-def _lbfgsb(fk, target, phi, g, x0, cfg):
-    res = minimize(lambda c: ik_objective(fk, c, target, phi, g, cfg['shape_scale'], cfg['servo_scale'],
-                                        cfg['sqrt_eta']), x0, jac=True,
+def _lbfgsb(fk, target, phi, g, x0, st: XinrenSettings):
+    res = minimize(lambda c: ik_objective(fk, c, target, phi, g, st.shape_scale, st.servo_scale,
+                                          st.sqrt_eta), x0, jac=True,
                    method="L-BFGS-B", bounds=[(0.0, 255.0)] * x0.shape[-1],
-                   options={"maxiter": int(cfg["lbfgsb_max_iter"]), "ftol": 1e-10, "gtol": 1e-6})
+                   options={"maxiter": int(st.lbfgsb_max_iter), "ftol": 1e-10, "gtol": 1e-6})
     return np.clip(res.x, 0.0, 255.0), int(res.nit)
 
 
-def _gn(fk, target, phi, g, x0, cfg):
+def _gn(fk, target, phi, g, x0, st: XinrenSettings):
     """Bounded Levenberg-Marquardt on the residuals of J (projected steps, active bounds fixed)."""
-    ws = np.sqrt(g) / cfg["shape_scale"]
-    wc2 = (1.0 - g) / cfg["servo_scale"] ** 2 if phi is not None else 0.0
+    ws = np.sqrt(g) / st.shape_scale
+    wc2 = (1.0 - g) / st.servo_scale ** 2 if phi is not None else 0.0
     x = np.array(x0, dtype=float)
-    eta = float(cfg["sqrt_eta"])
+    eta = float(st.sqrt_eta)
+    tol = float(st.gn_tol)
 
     def cost(psi, c):
         r = ws * (target - psi)
@@ -161,7 +138,7 @@ def _gn(fk, target, phi, g, x0, cfg):
     lam = 1e-3
     eye = np.eye(x.shape[0])
     it = 0
-    for it in range(1, int(cfg["gn_max_iter"]) + 1):
+    for it in range(1, int(st.gn_max_iter) + 1):
         jr = ws * jac
         h = jr.T @ jr + wc2 * eye
         grad = -jr.T @ (ws * (target - psi)) + (wc2 * (x - phi) if wc2 else 0.0)
@@ -193,7 +170,7 @@ def _gn(fk, target, phi, g, x0, cfg):
                 small = f - fn <= 1e-10 * max(f, 1e-12)
                 x, psi, jac, f = xn, psin, jacn, fn
                 lam = max(lam / 3.0, 1e-9)
-                done = moved < float(cfg["gn_tol"]) or small
+                done = moved < tol or small
                 break
             lam *= 4.0
             if lam > 1e8:
@@ -204,24 +181,24 @@ def _gn(fk, target, phi, g, x0, cfg):
     return x, it
 
 
-def _penalty_gd(fk, target, phi, g, x0, cfg):
+def _penalty_gd(fk, target, phi, g, x0, st: XinrenSettings):
     """Eq. (15)-(18), batched: every row of ``x0`` is an independent problem."""
     c = np.atleast_2d(np.array(x0, dtype=float))
     tgt = np.atleast_2d(target)
     ph = None if phi is None else np.atleast_2d(phi)
-    gamma, eps = float(cfg["gamma"]), float(cfg["epsilon"])
+    gamma, eps = float(st.gamma), float(st.epsilon)
     active = np.ones(len(c), dtype=bool)
     iters = 0
-    for k in range(1, int(cfg["max_penalty_rounds"]) + 1):
+    for k in range(1, int(st.max_penalty_rounds) + 1):
         r_k = 2.0**k
         moving = active.copy()
-        for _ in range(int(cfg["max_inner"])):
+        for _ in range(int(st.max_inner)):
             if not moving.any():
                 break
             idx = np.flatnonzero(moving)
             cc = c[idx]
             _, grad = ik_objective(fk, cc, tgt[idx], None if ph is None else ph[idx], g,
-                                   cfg['shape_scale'], cfg['servo_scale'], cfg['sqrt_eta'])
+                                   st.shape_scale, st.servo_scale, st.sqrt_eta)
             over, under = np.maximum(cc - 255.0, 0.0), np.maximum(-cc, 0.0)
             outside = (over > 0) | (under > 0)
             grad = grad + 2.0 * r_k * (over - under)
@@ -232,15 +209,23 @@ def _penalty_gd(fk, target, phi, g, x0, cfg):
             iters += 1
             moving[idx] = np.linalg.norm(step, axis=1) >= eps
         viol = np.maximum(np.maximum(c - 255.0, 0.0), np.maximum(-c, 0.0)).max(axis=1)
-        active &= viol > float(cfg["feas_tol"])
+        active &= viol > float(st.feas_tol)
         if not active.any():
             break
     out = np.clip(c, 0.0, 255.0)
     return (out[0] if np.ndim(x0) == 1 else out), iters
 
 
+def _settings(settings: XinrenSettings | None) -> XinrenSettings:
+    if settings is None:
+        return XinrenSettings()
+    if not isinstance(settings, XinrenSettings):
+        raise ConfigError(f"the IK needs XinrenSettings, got {type(settings).__name__}")
+    return settings
+
+
 def solve_ik(fk: FKModel, target: np.ndarray, phi: np.ndarray | None, g: float,
-             x0: np.ndarray, cfg: dict) -> tuple[np.ndarray, int]:
+             x0: np.ndarray, settings: XinrenSettings | None = None) -> tuple[np.ndarray, int]:
     """Solve Eq. (14) for one frame.
 
     Parameters
@@ -251,34 +236,52 @@ def solve_ik(fk: FKModel, target: np.ndarray, phi: np.ndarray | None, g: float,
     phi : ndarray, shape (7,), or None
         ``Phi*(t)``; None solves the shape term alone (Eq. 9).
     g : float
+        Weight of the shape term (``settings.g`` is not used here: Algorithm 2 passes 1 for the
+        frames without history).
     x0 : ndarray, shape (7,)
         Starting point.
-    cfg : dict
-        Resolved by :func:`ik_config`.
+    settings : XinrenSettings, optional
+        ``solver`` and its options (``shape_scale``, ``servo_scale``, ``sqrt_eta``,
+        ``gn_max_iter``, ...); default the ``[xinren]`` defaults.
 
     Returns
     -------
     servos : ndarray, shape (7,), in [0, 255]
     iterations : int
     """
+    st = _settings(settings)
     tgt = np.asarray(target, dtype=float).reshape(-1)
     x = _safe_start(fk, x0)
-    if cfg["solver"] == "gn":
-        return _gn(fk, tgt, phi, g, x, cfg)
-    if cfg["solver"] == "lbfgsb":
-        return _lbfgsb(fk, tgt, phi, g, x, cfg)
-    return _penalty_gd(fk, tgt, phi, g, x, cfg)
+    if st.solver == "gn":
+        return _gn(fk, tgt, phi, g, x, st)
+    if st.solver == "lbfgsb":
+        return _lbfgsb(fk, tgt, phi, g, x, st)
+    return _penalty_gd(fk, tgt, phi, g, x, st)
 
 
 def solve_ik_batch(fk: FKModel, targets: np.ndarray, phis: np.ndarray | None, g: float,
-                   x0: np.ndarray, cfg: dict) -> np.ndarray:
-    """Solve many independent frames (e.g. the seed's test set T1); returns (N, 7)."""
+                   x0: np.ndarray, settings: XinrenSettings | None = None) -> np.ndarray:
+    """Solve many independent frames (e.g. the seed's test set T1) as :func:`solve_ik` does.
+
+    Parameters
+    ----------
+    targets : ndarray, shape (N, 48, 2) or (N, 96)
+    phis : ndarray, shape (N, 7), or None
+    g : float
+    x0 : ndarray, shape (N, 7)
+    settings : XinrenSettings, optional
+
+    Returns
+    -------
+    ndarray, shape (N, 7)
+    """
+    st = _settings(settings)
     tg = np.asarray(targets, dtype=float).reshape(len(targets), -1)
     x = np.array([_safe_start(fk, r) for r in np.atleast_2d(x0)])
-    if cfg["solver"] == "penalty":
-        return _penalty_gd(fk, tg, phis, g, x, cfg)[0]
-    one = _gn if cfg["solver"] == "gn" else _lbfgsb
-    return np.array([one(fk, tg[i], None if phis is None else phis[i], g, x[i], cfg)[0]
+    if st.solver == "penalty":
+        return _penalty_gd(fk, tg, phis, g, x, st)[0]
+    one = _gn if st.solver == "gn" else _lbfgsb
+    return np.array([one(fk, tg[i], None if phis is None else phis[i], g, x[i], st)[0]
                      for i in range(len(tg))])
 
 
@@ -293,7 +296,7 @@ def _check_targets(targets48: np.ndarray) -> np.ndarray:
     return t
 
 
-def imitate(fk: FKModel, targets48: np.ndarray, cfg: dict | None = None,
+def imitate(fk: FKModel, targets48: np.ndarray, settings: XinrenSettings | None = None, *,
             c_start: np.ndarray | None = None, return_iterations: bool = False):
     """Algorithm 2: the servo sequence that imitates a sequence of target shapes.
 
@@ -304,32 +307,33 @@ def imitate(fk: FKModel, targets48: np.ndarray, cfg: dict | None = None,
     targets48 : ndarray, shape (T, 48, 2)
         Target shapes ``S*(t)`` already in the robot's frame (e.g. from
         :func:`retarget_68_to_48`).
-    cfg : dict, optional
-        ``g`` (0.6), ``poly_degree`` P (2), ``window`` d (10), ``solver`` ("lbfgsb" | "penalty"),
-        ``gamma``, ``epsilon``...; see :func:`ik_config`.
+    settings : XinrenSettings, optional
+        ``g`` (default 0.6), ``poly_degree`` P (1), ``window`` d (10), ``solver`` ("gn",
+        "lbfgsb" or "penalty") and the solver's options; default the ``[xinren]`` defaults.
     c_start : ndarray, shape (7,), optional
         Where the servos are before the first frame (default ``C0``).
     return_iterations : bool
-        Also return the solver iterations per frame.
+        Also return the solver iterations per frame, (T,) int.
 
     Returns
     -------
     servos : ndarray, shape (T, 7)
         Commands in [0, 255].
     """
-    cfg = ik_config(cfg)
+    st = _settings(settings)
     t48 = _check_targets(targets48)
-    d = cfg["window"]
-    w = predictor_weights(d, cfg["poly_degree"])
+    d = int(st.window)
+    w = predictor_weights(d, int(st.poly_degree))
+    g = float(st.g)
     out = np.empty((len(t48), 7))
     iters = np.zeros(len(t48), dtype=np.int64)
     prev = fk.c0.copy() if c_start is None else np.asarray(c_start, dtype=float)
     for t in range(len(t48)):
         if t < d:
-            c, it = solve_ik(fk, t48[t], None, 1.0, prev, cfg)
+            c, it = solve_ik(fk, t48[t], None, 1.0, prev, st)
         else:
             phi = predict_servo(out[t - d:t][::-1], w)
-            c, it = solve_ik(fk, t48[t], phi, cfg["g"], phi, cfg)
+            c, it = solve_ik(fk, t48[t], phi, g, phi, st)
         out[t], iters[t] = c, it
         prev = c
     return (out, iters) if return_iterations else out

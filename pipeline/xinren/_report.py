@@ -1,16 +1,25 @@
-"""Tables (CSV + Markdown, each beside the seed's numbers with a verdict) and figures (PNG)."""
+"""Tables (CSV + Markdown, each beside the seed's numbers with a verdict) and figures (PNG) of the
+FK study (:class:`~._study.FKStudy`) and the imitation study (:class:`~._study.ImitationStudy`)."""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._layout import FACE_H, FACE_W
-from ._simulator import SERVO_NAMES
 
-__all__ = ["write_table", "fk_report", "imitation_report", "PAPER"]
+if TYPE_CHECKING:
+    from ._study import FKStudy, ImitationStudy
+
+__all__ = ["write_table", "fk_report", "imitation_report", "PAPER", "FK_FIGURE",
+           "IMITATION_FIGURE"]
+
+#: each report's last file: with it present, the whole report was written
+FK_FIGURE = "fig4_point_deviation.png"
+IMITATION_FIGURE = "fig8_methods.png"
 
 # The seed's published figures (Table II's numbers are missing from the text; its claims are kept)
 PAPER = {
@@ -73,8 +82,9 @@ def _plt():
 # ----------------------------------------------------------------------------------- FK report
 
 
-def fk_verdicts(res: dict) -> dict[str, str]:
-    t2 = {r["kind"]: r for r in res["table2"]}
+def fk_verdicts(study: "FKStudy") -> dict[str, str]:
+    """One-line verdicts of Tables II-IV against the seed's claims."""
+    t2 = {r["kind"]: r for r in study.table2}
     e = t2["energy"]
     best = min(t2.values(), key=lambda r: r["shape_mean"])
     under = e["shape_mean"] < 6 and e["position_mean"] < 3
@@ -84,12 +94,12 @@ def fk_verdicts(res: dict) -> dict[str, str]:
           f"{'the best' if best['kind'] == 'energy' else 'not the best — ' + best['model'] + ' is'}"
           " on the simulator, whose actuator contributions add as displacements and saturate, "
           "not as the quadrature sum of 'energies' Eq. (8) assumes")
-    worse = [r for r in res["table3"] if r["mean_difference"] < 0 and r["adjusted_p"] < 0.05]
+    worse = [r for r in study.table3 if r["mean_difference"] < 0 and r["adjusted_p"] < 0.05]
     v3 = ("not reproduced: the comparators are significantly *better* than the energy model on the "
           "simulator (negative differences, adjusted p < 0.05 for "
-          f"{len(worse)} of {len(res['table3'])} tests)" if worse else
+          f"{len(worse)} of {len(study.table3)} tests)" if worse else
           "reproduced: the comparators' deviations exceed the energy model's significantly")
-    ours = {r["region"]: r for r in res["table4"] if r["kind"] == "energy"}
+    ours = {r["region"]: r for r in study.table4 if r["kind"] == "energy"}
     jaw_worst = max(ours.values(), key=lambda r: r["vertical_mean"])["region"] == "Jaw"
     v4 = (f"{'partly reproduced' if jaw_worst else 'not reproduced'}: the paper's largest "
           f"deviations are in the jaw; here the largest vertical deviation is in the "
@@ -99,18 +109,21 @@ def fk_verdicts(res: dict) -> dict[str, str]:
     return {"table2": v2, "table3": v3, "table4": v4}
 
 
-def fk_report(res: dict, folder: Path) -> list[Path]:
-    """Tables II-IV (Markdown + CSV) and Fig. 4 (PNG) of the FK study."""
+def fk_report(study: "FKStudy", folder: Path) -> list[Path]:
+    """Tables II-IV (Markdown + CSV) and Fig. 4 (PNG) of the FK study; returns the paths."""
     folder = Path(folder)
-    v = fk_verdicts(res)
+    v = fk_verdicts(study)
+    ev = study.evaluation
+    st = study.settings
     paths = write_table(
-        res["table2"], [("model", "Model"), ("shape_mean", "Shape deviation mean (px)"),
+        study.table2, [("model", "Model"), ("shape_mean", "Shape deviation mean (px)"),
                         ("shape_std", "std"), ("position_mean", "Position deviation mean (px)"),
                         ("position_std", "std"), ("fit_seconds", "Fit time (s)")],
-        folder / "table2", "Table II — forward kinematics models (10 random 10,000/500 partitions)",
+        folder / "table2", f"Table II — forward kinematics models ({st.partitions} random "
+                           f"{st.n_train:,}/{st.n_test} partitions)",
         v["table2"], note=f"Paper: {PAPER['table2']}.")
     rows3 = []
-    for r in res["table3"]:
+    for r in study.table3:
         pp = PAPER["table3"].get((r["kind"], r["deviation"]), ("", "", ""))
         rows3.append({**r, "ci": f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}]", "paper_p": pp[0],
                       "paper_adj": pp[1], "paper_ci": pp[2]})
@@ -123,7 +136,7 @@ def fk_report(res: dict, folder: Path) -> list[Path]:
         v["table3"], note="Differences are comparator minus energy model, paired over the "
                           "partitions; p-values multiplied by the number of comparators (3).")
     rows4 = []
-    for r in res["table4"]:
+    for r in study.table4:
         if r["kind"] != "energy":
             continue
         pp = PAPER["table4"][r["region"]]
@@ -137,10 +150,10 @@ def fk_report(res: dict, folder: Path) -> list[Path]:
         folder / "table4", "Table IV — normalised deviations per facial region (energy model)",
         v["table4"])
     plt = _plt()
-    kinds = list(res["kinds"])
+    kinds = list(ev["kinds"])
     e = kinds.index("energy")
-    x = res["x_dev"][e].mean(axis=0) / FACE_W * 100
-    y = res["y_dev"][e].mean(axis=0) / FACE_H * 100
+    x = ev["x_dev"][e].mean(axis=0) / FACE_W * 100
+    y = ev["y_dev"][e].mean(axis=0) / FACE_H * 100
     fig, ax = plt.subplots(figsize=(10, 3.5))
     idx = np.arange(1, 49)
     ax.bar(idx - 0.2, x, 0.4, label="horizontal RMSE$^x_i$ (% of w)")
@@ -151,7 +164,7 @@ def fk_report(res: dict, folder: Path) -> list[Path]:
     ax.set_xticks(idx[::2])
     ax.legend()
     fig.tight_layout()
-    p = folder / "fig4_point_deviation.png"
+    p = folder / FK_FIGURE
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return paths + [p]
@@ -160,8 +173,10 @@ def fk_report(res: dict, folder: Path) -> list[Path]:
 # ---------------------------------------------------------------------------- imitation report
 
 
-def imitation_verdicts(ev: dict) -> dict[str, str]:
-    t5 = {r["key"]: r for r in ev["table5"]}
+def imitation_verdicts(study: "ImitationStudy") -> dict[str, str]:
+    """One-line verdicts of Table V, Fig. 5 and the g sweep against the seed's claims."""
+    ev = study.arrays
+    t5 = {r["key"]: r for r in study.table5}
     ours = t5["proposed"]
     best_s = max(t5.values(), key=lambda r: r["space_similarity"])
     best_d = max(t5.values(), key=lambda r: r["movement_smoothness"])
@@ -185,12 +200,14 @@ def imitation_verdicts(ev: dict) -> dict[str, str]:
     return {"table5": v5, "fig5": v_fig5, "g": v_g}
 
 
-def imitation_report(ev: dict, folder: Path) -> list[Path]:
-    """Table V, the solver comparison, the g sweep (Figs. 6-7), Figs. 5 and 8."""
+def imitation_report(study: "ImitationStudy", folder: Path) -> list[Path]:
+    """Table V, the solver comparison, the g sweep (Figs. 6-7), Figs. 5 and 8; returns the paths
+    (Fig. 8 last)."""
     folder = Path(folder)
-    v = imitation_verdicts(ev)
+    v = imitation_verdicts(study)
+    ev = study.arrays
     rows5 = []
-    for r in ev["table5"]:
+    for r in study.table5:
         pp = PAPER["table5"][r["key"]]
         rows5.append({**r, "paper": f"{pp[0]} / {pp[1]} / {pp[2]}"})
     paths = write_table(
@@ -201,7 +218,7 @@ def imitation_report(ev: dict, folder: Path) -> list[Path]:
         folder / "table5", "Table V — sequential indicators on the performer series",
         v["table5"])
     paths += write_table(
-        ev["solver_rows"], [("solver", "IK solver (energy FK, g from config)"),
+        study.solver_rows, [("solver", "IK solver (energy FK, g from config)"),
                             ("moments", "T1 moments"), ("rmse_c_mean_pct", "Mean RMSE_C (%)"),
                             ("frames_per_s", "Frames/s")],
         folder / "ik_solvers", "IK solvers on the same T1 moments", v["fig5"])
@@ -258,8 +275,7 @@ def imitation_report(ev: dict, folder: Path) -> list[Path]:
     ax.set_title("Fig. 8 (simulator): servo deviation, four methods, T1")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(folder / "fig8_methods.png")
+    paths.append(folder / IMITATION_FIGURE)
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
-    _ = SERVO_NAMES
     return paths

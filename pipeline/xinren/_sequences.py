@@ -103,7 +103,7 @@ def performer_sequences(rng: np.random.Generator, n_series: int = 20, fps: float
     list of dict
         ``category``, ``landmarks68`` (T, 68, 2) float, ``neutral68`` (68, 2), ``intensity`` (T,).
     """
-    from ..faces import expression_landmarks  # the faces stage's generator (CONTRACTS.md)
+    from ..faces import expression_landmarks  # the faces stage's landmark generator
 
     if n_series < 1:
         raise ConfigError("[xinren] performer_series must be >= 1")

@@ -35,13 +35,13 @@ Equations, per frame of duration ``dt`` (10 fps while collecting, 30 fps while i
 8. Tracking noise: i.i.d. Gaussian ``noise_px`` per coordinate (about 1 px per point).
 
 The pipeline (not the simulator) then removes head motion by similarity alignment to ``S0`` on the
-nose tip (:func:`~._align.align_to`). Every parameter is in ``[xinren.simulator]`` of
-``configs/default.toml``; the numbers chosen are listed in :data:`DEFAULTS`.
+nose tip (:func:`~._align.align_to`). Every parameter is a field of :class:`SimulatorSettings`
+(``[xinren.simulator]`` of ``configs/default.toml``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.signal import lfilter
@@ -49,88 +49,44 @@ from scipy.signal import lfilter
 from ..errors import ConfigError
 from ._align import align_to
 from ._layout import N_POINTS, NOSE_TIP, REGIONS, neutral_shape
+from ._settings import SimulatorSettings
 
-__all__ = ["DEFAULTS", "SimulatorParams", "FaceRobotSimulator", "N_SERVOS", "SERVO_NAMES"]
+__all__ = ["FaceRobotSimulator", "N_SERVOS", "SERVO_NAMES"]
 
 N_SERVOS = 7
 SERVO_NAMES = ("CH1 eyebrow up/down", "CH2 cheek upward", "CH3 eyelid open/close",
                "CH4 eyeball right/left", "CH5 eyeball up/down", "CH6 mouth open/close",
                "CH7 mouth-corner contraction")
 
-DEFAULTS: dict[str, object] = {
-    "rest": [128, 30, 170, 128, 128, 20, 60],          # C0
-    "gain_pos": [8.0, 6.0, 2.0, 6.0, 4.0, 16.0, 7.0],  # G+ px at c = 255
-    "gain_neg": [6.0, 1.0, 7.0, 6.0, 4.0, 1.5, 2.5],   # G- px at c = 0
-    "kappa": [2.0, 1.8, 1.5, 1.2, 1.2, 1.6, 2.0],      # transmission saturation
-    "lag_ms": [25.0, 30.0, 20.0, 15.0, 15.0, 35.0, 30.0],
-    "backlash": [2.0, 3.0, 2.0, 1.0, 1.0, 3.0, 3.0],   # play half-width, servo units
-    "coupling": 3.0,        # px: extra corner lift at full cheek raise and corner contraction
-    "noise_px": 0.7,        # tracking noise sd per coordinate
-    "head_rot_deg": 1.0,
-    "head_scale": 0.01,
-    "head_shift_px": 1.5,
-    "head_ar": 0.9,
-}
-
 _SKIN_LIMIT = {"Mouth": 22.0, "Jaw": 22.0, "Eyebrow": 10.0, "Eyes": 8.0, "Cheek": 9.0,
                "Eyeball": 7.0}
 
 
-def _vec(cfg: dict, key: str, n: int = N_SERVOS) -> np.ndarray:
-    v = np.asarray(cfg[key], dtype=float)
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise ConfigError(f"[xinren.simulator] {key}: expected {n} finite numbers, got {cfg[key]!r}")
-    return v
+@dataclass(frozen=True)
+class _Parameters:
+    """:class:`SimulatorSettings` as the float arrays the equations use (built once)."""
 
-
-@dataclass
-class SimulatorParams:
-    """Numerical parameters of the simulator (see the module docstring for the equations)."""
-
-    rest: np.ndarray
-    gain_pos: np.ndarray
-    gain_neg: np.ndarray
-    kappa: np.ndarray
-    lag_ms: np.ndarray
-    backlash: np.ndarray
+    rest: np.ndarray      # (7,) C0
+    gain_pos: np.ndarray  # (7,) G+ px
+    gain_neg: np.ndarray  # (7,) G- px
+    kappa: np.ndarray     # (7,)
+    lag_ms: np.ndarray    # (7,)
+    backlash: np.ndarray  # (7,) counts
     coupling: float
     noise_px: float
     head_rot_deg: float
     head_scale: float
     head_shift_px: float
     head_ar: float
-    extra: dict = field(default_factory=dict)
 
     @classmethod
-    def from_config(cls, cfg: dict | None = None) -> "SimulatorParams":
-        """Build from a ``[xinren.simulator]`` dict, or a whole ``[xinren]`` section holding one
-        (missing keys take :data:`DEFAULTS`)."""
-        cfg = dict(cfg or {})
-        if isinstance(cfg.get("simulator"), dict):
-            cfg = cfg["simulator"]
-        merged = dict(DEFAULTS)
-        merged.update({k: v for k, v in cfg.items() if k in DEFAULTS})
-        p = cls(
-            rest=_vec(merged, "rest"), gain_pos=_vec(merged, "gain_pos"),
-            gain_neg=_vec(merged, "gain_neg"), kappa=_vec(merged, "kappa"),
-            lag_ms=_vec(merged, "lag_ms"), backlash=_vec(merged, "backlash"),
-            coupling=float(merged["coupling"]), noise_px=float(merged["noise_px"]),
-            head_rot_deg=float(merged["head_rot_deg"]), head_scale=float(merged["head_scale"]),
-            head_shift_px=float(merged["head_shift_px"]), head_ar=float(merged["head_ar"]),
-        )
-        if np.any((p.rest <= 0) | (p.rest >= 255)):
-            raise ConfigError("[xinren.simulator] rest: every C0 entry must lie strictly in (0, 255)")
-        if np.any(p.kappa <= 0) or np.any(p.lag_ms <= 0) or np.any(p.backlash < 0):
-            raise ConfigError("[xinren.simulator] kappa and lag_ms must be > 0, backlash >= 0")
-        if min(p.noise_px, p.head_rot_deg, p.head_scale, p.head_shift_px) < 0:
-            raise ConfigError("[xinren.simulator] noise and head-motion sizes must be >= 0")
-        if not 0.0 <= p.head_ar < 1.0:
-            raise ConfigError("[xinren.simulator] head_ar must be in [0, 1)")
-        return p
-
-    def as_dict(self) -> dict:
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                for k, v in self.__dict__.items() if k != "extra"}
+    def of(cls, s: SimulatorSettings) -> "_Parameters":
+        vec = lambda v: np.asarray(v, dtype=float)  # noqa: E731
+        return cls(rest=vec(s.rest), gain_pos=vec(s.gain_pos), gain_neg=vec(s.gain_neg),
+                   kappa=vec(s.kappa), lag_ms=vec(s.lag_ms), backlash=vec(s.backlash),
+                   coupling=float(s.coupling), noise_px=float(s.noise_px),
+                   head_rot_deg=float(s.head_rot_deg), head_scale=float(s.head_scale),
+                   head_shift_px=float(s.head_shift_px), head_ar=float(s.head_ar))
 
 
 def _gauss(p: np.ndarray, anchors: list[tuple[float, float]], sigma: float) -> np.ndarray:
@@ -200,13 +156,18 @@ class FaceRobotSimulator:
 
     Parameters
     ----------
-    params : SimulatorParams
+    settings : SimulatorSettings
+        ``[xinren.simulator]``.
     rng : numpy.random.Generator
         Source of the tracking noise and head motion (the only randomness).
     """
 
-    def __init__(self, params: SimulatorParams, rng: np.random.Generator):
-        self.params = params
+    def __init__(self, settings: SimulatorSettings, rng: np.random.Generator):
+        if not isinstance(settings, SimulatorSettings):
+            raise ConfigError("FaceRobotSimulator needs SimulatorSettings ([xinren.simulator]), "
+                              f"got {type(settings).__name__}")
+        self.settings = settings
+        self._par = _Parameters.of(settings)
         self.rng = rng
         self.p0 = neutral_shape()
         self._f = _fields(self.p0)
@@ -221,19 +182,19 @@ class FaceRobotSimulator:
     # -- state --------------------------------------------------------------------------------
     def reset(self, c: np.ndarray | None = None) -> None:
         """Put every servo (and its backlash) at ``c`` (default the rest ``C0``)."""
-        c = self.params.rest if c is None else np.asarray(c, dtype=float)
+        c = self._par.rest if c is None else np.asarray(c, dtype=float)
         self._x = c.astype(float).copy()
         self._p = c.astype(float).copy()
         self._head = np.zeros(4)
 
     @property
     def rest(self) -> np.ndarray:
-        return self.params.rest.copy()
+        return self._par.rest.copy()
 
     # -- geometry (pure) ----------------------------------------------------------------------
     def travel(self, p: np.ndarray) -> np.ndarray:
         """Step 3: actuator travel ``u`` (N, 7) in px from effective servo positions ``p`` (N, 7)."""
-        pr = self.params
+        pr = self._par
         delta = (np.asarray(p, dtype=float) - pr.rest) / 255.0
         pos = delta >= 0
         r = np.where(pos, (255.0 - pr.rest) / 255.0, pr.rest / 255.0)
@@ -255,7 +216,7 @@ class FaceRobotSimulator:
         single = p.ndim == 1
         u = self.travel(np.atleast_2d(p))
         f = self._f
-        pr = self.params
+        pr = self._par
         col = lambda k: u[:, k][:, None, None]  # noqa: E731
         d = (col(0) * f["brow"] + np.maximum(-col(0), 0.0) * f["frown"]
              + col(1) * f["cheek"] + col(2) * f["lid"] + col(3) * f["eyelr"]
@@ -292,8 +253,8 @@ class FaceRobotSimulator:
             Effective (lagged, backlash-filtered) positions at the end of every frame.
         """
         c = np.clip(np.asarray(commands, dtype=float), 0.0, 255.0)
-        keep = np.exp(-dt / (self.params.lag_ms / 1000.0))
-        h = self.params.backlash
+        keep = np.exp(-dt / (self._par.lag_ms / 1000.0))
+        h = self._par.backlash
         out = np.empty_like(c)
         x, p = self._x, self._p
         for t in range(c.shape[0]):
@@ -305,7 +266,7 @@ class FaceRobotSimulator:
 
     def head_motion(self, n: int) -> np.ndarray:
         """Step 7: (n, 4) rotation (rad), log-scale, shift x, shift y as AR(1) processes."""
-        pr = self.params
+        pr = self._par
         sd = np.array([np.deg2rad(pr.head_rot_deg), pr.head_scale, pr.head_shift_px,
                        pr.head_shift_px])
         e = self.rng.standard_normal((n, 4)) * sd * np.sqrt(1.0 - pr.head_ar**2)
@@ -323,7 +284,7 @@ class FaceRobotSimulator:
         rot = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (T,2,2)
         sc = np.exp(hm[:, 1])[:, None, None]
         moved = sc * np.einsum("tij,tpj->tpi", rot, s - c) + c + hm[:, None, 2:]
-        return moved + self.rng.normal(0.0, self.params.noise_px, size=moved.shape)
+        return moved + self.rng.normal(0.0, self._par.noise_px, size=moved.shape)
 
     def run(self, commands: np.ndarray, dt: float, s0: np.ndarray | None = None) -> dict:
         """Drive, observe and (when ``s0`` is given) align a command sequence.
@@ -347,7 +308,7 @@ class FaceRobotSimulator:
         if n_frames < 1:
             raise ConfigError("[xinren] rest_frames must be >= 1")
         self.reset()
-        raw = self.run(np.tile(self.params.rest, (n_frames, 1)), dt)["raw"]
+        raw = self.run(np.tile(self._par.rest, (n_frames, 1)), dt)["raw"]
         s0 = raw[0]
         for _ in range(3):
             s0 = align_to(raw, s0, NOSE_TIP).mean(axis=0)

@@ -1,0 +1,302 @@
+"""The react stage: :func:`react_video` reads a video and plans both robots; the
+:class:`Reaction` it returns writes ``annotated.mp4``, ``level.png``, ``frames.csv`` and, last,
+``reaction.h5``."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..artefacts import input_record, is_current, read_artefact, write_artefact
+from ..errors import ArtefactError, InputError
+from ..registry import ARTEFACTS
+from ..streams import stream
+from ._draw import VideoSink, annotate_frame
+from ._frames import VideoInfo, iter_frames, probe_video
+from ._models import ReactionModels
+from ._outputs import plot_level, write_frames_csv
+from ._record import frame_columns, reaction_arrays
+from ._run import HoapPlan, Perception, gesture_law, perceive, plan_hoap3
+from ._schedule import ReactionSchedule, schedule_reactions
+from ._settings import ReactSettings
+from ._smooth import smooth_level
+from ._track import GuardedTracker
+from ._xinren import XinrenPlan, imitate_face
+
+__all__ = ["Reaction", "react_video", "reaction_folder"]
+
+Progress = Callable[..., Iterable]  # (iterable, *, total, desc, unit) -> iterable, like tqdm
+
+
+def reaction_folder(out: str | Path, info: VideoInfo) -> Path:
+    """``<out>/react/<stem>/``: a video's stem, or a folder of frames' name."""
+    stem = info.path.name if info.kind == "folder" else info.path.stem
+    return Path(out) / "react" / stem
+
+
+def _truth_beside(video: Path, n: int) -> np.ndarray | None:
+    """The per-frame true level of a synthetic video (``<stem>.h5`` beside it), if present."""
+    p = video.with_suffix(".h5")
+    if video.is_dir() or not p.is_file():
+        return None
+    try:
+        art = read_artefact(p, ARTEFACTS["video_truth"], names=["level"])
+    except ArtefactError:
+        return None
+    lv = np.asarray(art["level"], dtype=np.float64)
+    return lv[:n] if lv.shape[0] >= n else None
+
+
+def _config(settings: ReactSettings, models: ReactionModels) -> dict[str, Any]:
+    # both sections shape the result: a change in either redoes it
+    return {"react": settings.as_config(), "xinren": models.xinren.as_config()}
+
+
+def _inputs(info: VideoInfo, models: ReactionModels) -> list[Path]:
+    return ([info.path] if info.kind == "video" else []) + models.files.paths
+
+
+@dataclass
+class Reaction:
+    """One video's reaction: what was seen, and what both robots do.
+
+    Attributes
+    ----------
+    info : VideoInfo
+    settings : ReactSettings
+    models : ReactionModels
+    seed : int
+    perception : Perception
+        Per-frame landmarks, fit quality, features, raw level, trust.
+    smoothed : ndarray, shape (n_frames,)
+        The smoothed level of the trusted readings.
+    schedule : ReactionSchedule
+        HOAP-3 gestures over the frames.
+    hoap : HoapPlan
+        The verified joint plan and torques per frame.
+    xinren : XinrenPlan
+        The XIN-REN servo series and its similarity indicators.
+    band : (float, float)
+        The neutral band used.
+    truth : ndarray, shape (n_frames,), or None
+        A synthetic video's true level (from the artefact beside it).
+    plan_seconds : float
+    """
+
+    info: VideoInfo
+    settings: ReactSettings
+    models: ReactionModels
+    seed: int
+    perception: Perception
+    smoothed: np.ndarray
+    schedule: ReactionSchedule
+    hoap: HoapPlan
+    xinren: XinrenPlan
+    band: tuple[float, float]
+    truth: np.ndarray | None
+    plan_seconds: float
+
+    @property
+    def n_frames(self) -> int:
+        return self.perception.n_frames
+
+    @property
+    def truth_mae(self) -> float | None:
+        """MAE of the smoothed level against a synthetic video's truth (None without one)."""
+        if self.truth is None:
+            return None
+        return float(np.nanmean(np.abs(self.smoothed - self.truth)))
+
+    @staticmethod
+    def is_current(folder: str | Path, info: VideoInfo, *, models: ReactionModels | None = None,
+                   files=None, settings: ReactSettings, xinren=None, seed: int) -> bool:
+        """Whether ``folder/reaction.h5`` was made from this video, these model files, settings
+        and seed (a folder of frames is never taken as current: its files are not hashed).
+
+        Pass the loaded ``models``, or their ``files`` and the run's ``xinren`` settings (so the
+        check needs no model loaded).
+        """
+        if info.kind != "video":
+            return False
+        if models is not None:
+            files, xcfg = models.files, models.xinren
+        else:
+            xcfg = files.xinren_settings(xinren)
+        config = {"react": settings.as_config(), "xinren": xcfg.as_config()}
+        inputs = [info.path] + files.paths
+        return is_current(Path(folder) / ARTEFACTS["reaction"].file, ARTEFACTS["reaction"], config,
+                          inputs, seed)
+
+    # -- writing ---------------------------------------------------------------------------------
+    def write(self, folder: str | Path, *, progress: Progress | None = None) -> Path:
+        """Write ``annotated.mp4`` (if ``settings.annotate``), ``level.png``, ``frames.csv`` and,
+        last, ``reaction.h5`` into ``folder``; returns the ``reaction.h5`` path.
+
+        The old ``reaction.h5`` is removed first: a write that fails leaves no result that looks
+        complete beside half-new outputs.
+        """
+        folder = Path(folder)
+        out_h5 = folder / ARTEFACTS["reaction"].file
+        out_h5.unlink(missing_ok=True)
+        folder.mkdir(parents=True, exist_ok=True)
+        per, info = self.perception, self.info
+        if self.settings.annotate:
+            self._write_video(folder / "annotated.mp4", progress)
+        plot_level(folder / "level.png", per.time, per.raw_level, self.smoothed, self.schedule,
+                   self.band, truth=self.truth,
+                   title=f"{info.path.name}: emotion level and HOAP-3 gestures")
+        write_frames_csv(folder / "frames.csv",
+                         frame_columns(per, self.smoothed, self.schedule, self.hoap, self.xinren))
+        arrays, units, attrs = reaction_arrays(per, self.smoothed, self.schedule, self.hoap,
+                                               self.xinren)
+        n, net = self.n_frames, self.models.emotion
+        attrs.update({"video": str(info.path), "video_kind": info.kind, "fps": info.fps,
+                      "n_frames": n, "width": info.width, "height": info.height,
+                      "neutral_band": list(self.band),
+                      "lost_residual": float(self.settings.lost_residual),
+                      "perception_seconds": per.seconds,
+                      "perception_fps": n / per.seconds if per.seconds > 0 else math.nan,
+                      "plan_seconds": self.plan_seconds,
+                      # identity normalisation: the rule of the model and the person's neutral used
+                      "subject_baseline": net.baseline,
+                      "baseline_frames": int(self.settings.baseline_frames),
+                      "baseline_rows": per.baseline_rows,
+                      "baseline": ({} if per.baseline is None else
+                                   {k: float(v) for k, v in zip(per.feature_names, per.baseline)}),
+                      "models": {k: str(r.path) for k, r in self.models.files.items()},
+                      "model_origins": {k: r.origin for k, r in self.models.files.items()}})
+        if self.truth is not None:
+            attrs["truth_mae_smoothed"] = self.truth_mae
+        return write_artefact(out_h5, ARTEFACTS["reaction"], arrays, attrs=attrs, units=units,
+                              config=_config(self.settings, self.models), seed=self.seed,
+                              inputs=[input_record(p) for p in _inputs(info, self.models)])
+
+    def _write_video(self, path: Path, progress: Progress | None) -> None:
+        from ..hoap3 import arm_joint_indices, head_joint_indices
+
+        per, sched, hoap, info = self.perception, self.schedule, self.hoap, self.info
+        robot = self.models.robot
+        il, ir = arm_joint_indices(robot, "left"), arm_joint_indices(robot, "right")
+        ih = head_joint_indices(robot)
+        span = max(2, int(round(10.0 * info.fps)))  # the sparkline shows the last 10 s
+        frames: Iterable = iter_frames(info.path, info.fps, self.settings.frame_limit)
+        if progress is not None:
+            frames = progress(frames, total=per.n_frames, desc="annotated.mp4", unit="frame")
+        with VideoSink(path, info.fps) as sink:
+            for fr in frames:
+                i = fr.index
+                if i >= per.n_frames:
+                    break
+                gi = int(sched.gesture[i])
+                g = sched.gestures[gi] if gi >= 0 else None
+                head = np.zeros(3)
+                head[: ih.size] = hoap.q[i, ih]
+                sink.write(annotate_frame(
+                    fr.image, landmarks=per.landmarks[i] if per.face_found[i] else None,
+                    box=per.box[i] if per.face_found[i] else None, raw=float(per.raw_level[i]),
+                    smoothed=float(self.smoothed[i]), band=self.band,
+                    gesture=None if g is None else g.kind,
+                    clock=float(sched.clock[i]) if g is not None else 0.0,
+                    duration=g.duration if g is not None else 0.0, hold=bool(sched.hold[i]),
+                    q_left=hoap.q[i, il], q_right=hoap.q[i, ir], head=head,
+                    servos=self.xinren.servos[i], time_s=fr.time,
+                    verdict="" if g is None else ("ok" if hoap.ok[gi] else "LIMIT"),
+                    history=self.smoothed[max(0, i + 1 - span):i + 1],
+                    trusted=bool(per.trusted[i]) or not bool(per.face_found[i])))
+            if sink.n_frames != per.n_frames:
+                raise InputError(f"{info.path}: decoded {sink.n_frames} frames on the second "
+                                 f"pass, {per.n_frames} on the first")
+            sink.close()
+
+    def summary(self, folder: str | Path | None = None) -> str:
+        """The one line ``emoreact react`` prints."""
+        per, n = self.perception, self.n_frames
+        found = int(per.face_found.sum())
+        kinds = [g.kind for g in self.schedule.gestures]
+        ok = self.hoap.ok
+        m = self.xinren.metrics
+        gated = self.settings.max_novelty > 0
+        where = f"wrote {folder}/: " if folder is not None else f"{self.info.path.name}: "
+        msg = (f"{where}{n} frames, face in {found} ({100.0 * found / n:.0f} %), "
+               f"trusted {100.0 * per.trusted_fraction:.0f} % of them"
+               f"{'' if gated else ' (no gating)'}, "
+               f"perception {n / per.seconds:.0f} frames/s; {kinds.count('sad')} sad and "
+               f"{kinds.count('happy')} happy gesture(s), "
+               f"{'all verified' if ok.all() else f'{int((~ok).sum())} failing verification'}"
+               f"; XIN-REN G^S {m['G_S']:.1f} G^T {m['G_T']:.1f} G^D {m['G_D']:.1f} %")
+        if self.truth is not None:
+            msg += f"; MAE vs truth {self.truth_mae:.3f}"
+        return msg + "; models: " + ", ".join(
+            f"{k} {r.origin}" + ("" if r.origin == "shipped" else f" ({r.path})")
+            for k, r in self.models.files.items())
+
+
+def react_video(video: str | Path | VideoInfo, *, models: ReactionModels,
+                settings: ReactSettings | None = None, seed: int = 0,
+                progress: Progress | None = None) -> Reaction:
+    """React to a video: read the face's emotion frame by frame and plan both robots.
+
+    Per frame: Haar face detection, guarded AAM tracking, the geometric features (seed 000 §3),
+    the network's level (§4) and the out-of-range gate; the trusted levels are smoothed; the
+    HOAP-3 gestures (kind and speed from the level, seed 000 §5) are scheduled, planned and
+    verified by inverse dynamics; the XIN-REN servo series imitates the face (seed 001).
+
+    Parameters
+    ----------
+    video : path or VideoInfo
+        A video OpenCV decodes, or a folder of frames (:func:`probe_video`).
+    models : ReactionModels
+        :meth:`ReactionModels.load` (load once, react to many videos).
+    settings : ReactSettings, optional
+        Default ``ReactSettings()``.
+    seed : int
+        The run's seed; the XIN-REN robot-face simulation draws from its named stream
+        ``"react.xinren"`` (:mod:`emoreact.pipeline.streams`). Stored in ``reaction.h5``.
+    progress : callable, optional
+        ``progress(iterable, total=, desc=, unit=)`` wrapping the frame loop (e.g. tqdm).
+
+    Returns
+    -------
+    Reaction
+
+    Raises
+    ------
+    InputError
+        A video that cannot be read; :class:`NoFaceError` when no frame has a face.
+    """
+    s = ReactSettings() if settings is None else settings
+    info = video if isinstance(video, VideoInfo) else probe_video(video, float(s.folder_fps))
+    limit = s.frame_limit
+    n_expected = min(info.n_frames, limit) if limit else info.n_frames
+    from ..aam import shape_features
+
+    tracker = GuardedTracker(models.aam, s)
+    frames: Iterable = iter_frames(info.path, float(s.folder_fps), limit)
+    if progress is not None:
+        frames = progress(frames, total=n_expected, desc=f"react {info.path.stem}", unit="frame")
+    per = perceive(frames, tracker, models.emotion, lost_residual=tracker.lost_residual,
+                   features_fn=shape_features, baseline_frames=int(s.baseline_frames),
+                   max_novelty=float(s.max_novelty))
+    fps = info.fps
+    t_plan = time.perf_counter()
+    # untrusted readings (inputs out of the training range) are "no reading" for the level
+    smoothed = smooth_level(per.gated_level, fps, s)
+    law, cache, tcfg = gesture_law(models.library, models.robot, s.neutral_band or None)
+    band = tuple(float(b) for b in tcfg.neutral_band)
+    onset = max(1, int(round(float(s.onset_s) * fps)))
+    sched = schedule_reactions(smoothed, per.face_found, fps, law, trusted=per.trusted,
+                               onset_frames=onset)
+    hoap = plan_hoap3(sched, cache, models.library, models.robot)
+    xin = imitate_face(per.landmarks, per.face_found, smoothed, models.fk, band=band,
+                       xinren=models.xinren, fps=fps,
+                       rng=stream(seed, "react.xinren"), min_neutral=int(s.neutral_min_frames))
+    plan_seconds = time.perf_counter() - t_plan
+    return Reaction(info=info, settings=s, models=models, seed=int(seed), perception=per,
+                    smoothed=smoothed, schedule=sched, hoap=hoap, xinren=xin, band=band,
+                    truth=_truth_beside(info.path, per.n_frames), plan_seconds=plan_seconds)

@@ -1,0 +1,165 @@
+"""Typed settings: one frozen dataclass per section of ``configs/default.toml``.
+
+Every stage reads its settings from a :class:`Settings` subclass (``ReactSettings`` for
+``[react]``, ...), never from a raw dict. The dataclass fields carry the defaults, which
+``tests/test_config.py`` pins to ``default.toml`` key for key; the same validation runs whether the
+values come from the CLI (defaults, the user's ``--config``, options: see :mod:`.config`) or from a
+library caller (``ReactSettings(max_frames=100)``), and an unknown key is an error in both.
+
+Values are kept as given (TOML lists become tuples), so :meth:`Settings.as_config` gives back the
+section exactly as :func:`~.config.load_config` resolved it — the text each artefact stores and
+:func:`~.artefacts.is_current` compares.
+
+A subclass names its section in ``SECTION`` (dotted for a sub-table: ``"xinren.simulator"``),
+lists sub-tables that are sections of their own in ``SUBSECTIONS`` and checks its values in
+:meth:`Settings.validate` with :meth:`Settings.check_number` / :meth:`Settings.check_choice`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any, ClassVar, TypeVar
+
+from .errors import ConfigError
+
+__all__ = ["SETTINGS", "RunSettings", "Settings", "settings_for"]
+
+S = TypeVar("S", bound="Settings")
+
+#: every settings class by its section name (filled as the stage modules are imported)
+SETTINGS: dict[str, type["Settings"]] = {}
+
+
+def _frozen(value: Any) -> Any:
+    """Lists (also nested) as tuples, so a settings object is hashable and cannot be mutated."""
+    if isinstance(value, list):
+        return tuple(_frozen(v) for v in value)
+    return value
+
+
+def _thawed(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_thawed(v) for v in value]
+    if isinstance(value, Settings):
+        return value.as_config()
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Base of the per-section settings dataclasses (subclass with ``@dataclass(frozen=True)``)."""
+
+    SECTION: ClassVar[str] = ""
+    SUBSECTIONS: ClassVar[Mapping[str, type["Settings"]]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.__dict__.get("SECTION"):
+            SETTINGS[cls.SECTION] = cls
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            sub = self.SUBSECTIONS.get(f.name)
+            if sub is not None and isinstance(value, Mapping):
+                value = sub.from_config(value)
+            object.__setattr__(self, f.name, _frozen(value))
+        self.validate()
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_config(cls: type[S], section: Mapping[str, Any] | None = None, **options: Any) -> S:
+        """Settings from a resolved config section, then ``options`` (None = not given).
+
+        Raises
+        ------
+        ConfigError
+            A key this section does not have, or a value :meth:`validate` refuses.
+        """
+        values = dict(section or {})
+        values.update({k: v for k, v in options.items() if v is not None})
+        unknown = sorted(set(values) - set(cls.keys()))
+        if unknown:
+            raise ConfigError(f"unknown config key(s) {', '.join(map(repr, unknown))} in "
+                              f"[{cls.SECTION}] (known: {', '.join(cls.keys())})")
+        return cls(**values)
+
+    def replace(self: S, **changes: Any) -> S:
+        """A copy with ``changes`` (None values ignored), validated again."""
+        return type(self).from_config(self.as_config(), **changes)
+
+    def as_config(self) -> dict[str, Any]:
+        """The section as a TOML-ready dict (tuples as lists, sub-sections as tables)."""
+        return {f.name: _thawed(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    # -- validation ----------------------------------------------------------------------------
+    def validate(self) -> None:
+        """Check the values (override; raise :class:`ConfigError` via the ``check_*`` helpers)."""
+
+    def _where(self, key: str) -> str:
+        return f"[{self.SECTION}] {key}" if self.SECTION else key
+
+    def check_number(self, key: str, lo: float | None = None, hi: float | None = None, *,
+                     integer: bool = False, lo_open: bool = False, hi_open: bool = False,
+                     value: Any = dataclasses.MISSING, what: str = "") -> float:
+        """Check that setting ``key`` (or ``value``) is a finite number in its range; returns it."""
+        v = getattr(self, key) if value is dataclasses.MISSING else value
+        name = what or self._where(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"{name} must be a number, got {v!r}")
+        if integer and not (isinstance(v, int) or float(v).is_integer()):
+            raise ConfigError(f"{name} must be an integer, got {v!r}")
+        if not math.isfinite(float(v)):
+            raise ConfigError(f"{name} must be finite, got {v!r}")
+        low_bad = lo is not None and (v <= lo if lo_open else v < lo)
+        high_bad = hi is not None and (v >= hi if hi_open else v > hi)
+        if low_bad or high_bad:
+            lo_s = "" if lo is None else f"{lo} {'<' if lo_open else '<='} "
+            hi_s = "" if hi is None else f" {'<' if hi_open else '<='} {hi}"
+            raise ConfigError(f"{name} must be {lo_s}value{hi_s}, got {v!r}")
+        return v
+
+    def check_choice(self, key: str, choices: Iterable[str]) -> str:
+        """Check that setting ``key`` is one of ``choices``; returns it."""
+        v = getattr(self, key)
+        options = list(choices)
+        if v not in options:
+            raise ConfigError(f"{self._where(key)} must be one of {', '.join(options)}, got {v!r}")
+        return v
+
+
+def settings_for(section: str) -> type[Settings]:
+    """The settings class of ``section`` (its stage module must have been imported)."""
+    try:
+        return SETTINGS[section]
+    except KeyError:
+        raise ConfigError(f"no settings class for [{section}]") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSettings(Settings):
+    """``[run]``: what every stage shares.
+
+    Parameters
+    ----------
+    seed : int
+        The one seed every named random stream derives from (:mod:`.streams`); >= 0.
+    out : str
+        Output folder where stages read and write artefacts by default.
+    """
+
+    SECTION: ClassVar[str] = "run"
+
+    seed: int = 0
+    out: str = "outputs"
+
+    def validate(self) -> None:
+        # numpy's SeedSequence takes non-negative integers only
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"--seed (or [run] seed) must be an integer >= 0, got {self.seed!r}")
