@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "react": ("react:react", "React to a video: read the face's emotion and plan both robots."),
     "report": ("report:report", "Write <out>/reproduce/REPORT.md from the run's artefacts."),
     "models": ("models:models", "The models react uses (run's or shipped); rebuild the shipped ones."),
+    "policy": ("policy:policy", "Approach/avoid policy of the mobile base: Q-learning vs value iteration."),
 }
 
 

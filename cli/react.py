@@ -1,5 +1,6 @@
-"""``emoreact react VIDEO``: read the face's emotion frame by frame and plan both robots
-(:func:`emoreact.pipeline.react.react_video`); writes ``<out>/react/<video-stem>/``."""
+"""``emoreact react VIDEO...``: read the face's emotion frame by frame and plan both robots
+(:func:`emoreact.pipeline.react.react_batch` over :func:`~emoreact.pipeline.react.react_video`);
+writes ``<out>/react/<video-stem>/`` per video, and ``<out>/react/summary.csv`` for several."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from ._context import RunContext
 
 
 @click.command("react")
-@click.argument("video", type=click.Path(path_type=Path))
+@click.argument("videos", metavar="VIDEO...", nargs=-1, required=True,
+                type=click.Path(path_type=Path))
 @click.option("--aam", type=click.Path(dir_okay=False), default=None,
               help="AAM artefact (default: <out>/aam.h5 if built from real faces, else the "
                    "shipped real-face model).")
@@ -38,33 +40,44 @@ from ._context import RunContext
               help="Do not act on a face frame whose network input has a feature more than Z "
                    "training sd out ([react] max_novelty; 0 = no gating).")
 @click.option("--no-video", is_flag=True, help="Skip annotated.mp4.")
+@click.option("--jobs", type=int, default=1, metavar="N",
+              help="Several videos: N worker processes on this machine (1 = this process).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Several videos: run them on the Dask cluster at ADDRESS (tcp://host:8786); "
+                   "its workers need emoreact and these paths.")
 @click.option("--force", is_flag=True, help="Redo even if reaction.h5 is up to date.")
 @click.pass_obj
-def react(ctx: RunContext, video: Path, aam, model, trajectories, fk, smoothing, folder_fps,
-          max_frames, neutral_band, baseline_frames, max_novelty, no_video, force) -> None:
-    """React to VIDEO (any video OpenCV decodes, or a folder of frames).
+def react(ctx: RunContext, videos: tuple[Path, ...], aam, model, trajectories, fk, smoothing,
+          folder_fps, max_frames, neutral_band, baseline_frames, max_novelty, no_video, jobs,
+          scheduler, force) -> None:
+    """React to each VIDEO (any video OpenCV decodes, a folder of frames, or a folder of videos).
 
     \b
     Per frame: Haar face detection, AAM tracking, features, the network's level; the level is
     smoothed; the HOAP-3 gesture (kind and speed from the level) is planned and verified, and the
-    XIN-REN servo series imitates the face. Writes <out>/react/<stem>/.
+    XIN-REN servo series imitates the face. Writes <out>/react/<stem>/ per video; with several,
+    <out>/react/summary.csv (exit 1 if any failed). Up-to-date videos are skipped.
     """
-    from ..pipeline.react import ModelFiles, Reaction, ReactSettings, probe_video, \
-        react_video, reaction_folder
+    from ..pipeline.errors import EmoreactError
+    from ..pipeline.react import ModelFiles, ReactSettings, react_batch
     from ..pipeline.xinren import XinrenSettings
 
     settings = ctx.settings(ReactSettings, smoothing=smoothing, folder_fps=folder_fps,
                             max_frames=max_frames, neutral_band=neutral_band,
                             baseline_frames=baseline_frames, max_novelty=max_novelty,
                             annotate=False if no_video else None)
-    info = probe_video(video, float(settings.folder_fps))  # a bad video: one line, before work
     files = ModelFiles.resolve(out=ctx.path(), aam=aam, model=model, trajectories=trajectories,
                                fk=fk)
-    xinren, folder = ctx.settings(XinrenSettings), reaction_folder(ctx.path(), info)
-    if not force and Reaction.is_current(folder, info, files=files, settings=settings,
-                                         xinren=xinren, seed=ctx.seed):
-        return ctx.echo(f"{folder / 'reaction.h5'}: up to date (use --force to redo)")
-    reaction = react_video(info, models=files.load(xinren=xinren), settings=settings,
-                           seed=ctx.seed, progress=ctx.progress)
-    reaction.write(folder, progress=ctx.progress)
-    ctx.echo(reaction.summary(folder))
+    batch = react_batch(videos, models=files, settings=settings,
+                        xinren=ctx.settings(XinrenSettings), seed=ctx.seed, out=ctx.path(),
+                        jobs=jobs, scheduler=scheduler, force=force, progress=ctx.progress)
+    if batch.single:  # one video named: its line (written or up to date), or its one error
+        row = batch.rows[0]
+        if row.status == "failed":
+            raise row.exception or EmoreactError(row.error)
+        return ctx.echo(row.message)
+    ctx.echo(batch.summary(batch.write(ctx.path())))
+    for row in batch.failed:
+        click.echo(f"emoreact: error: {row.error}", err=True)
+    if batch.failed:
+        raise click.exceptions.Exit(1)

@@ -60,11 +60,14 @@ from ._context import RunContext
                    "the methods at defaults and equal wall-clock; writes <out>/train_sweep/.")
 @click.option("--full", is_flag=True, help="Sweep with [train] sweep_full_seeds seeds per cell.")
 @click.option("--seeds", type=int, default=None, help="Sweep seeds per cell (overrides config).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Sweep on the Dask cluster at ADDRESS (tcp://host:8786) instead of "
+                   "[train] sweep_workers local processes; same tables.")
 @click.option("--force", is_flag=True, help="Retrain even if the model is up to date.")
 @click.pass_obj
 def train(ctx: RunContext, method, features_path, output_path, layers, units, activation,
           subject_baseline, population, generations, de_F, de_CR, optimizer, lr, momentum, batch,
-          epochs, loss, time_budget, sweep, full, seeds, force) -> None:
+          epochs, loss, time_budget, sweep, full, seeds, scheduler, force) -> None:
     """Train the emotion-level network (1 very sad .. 5 very happy) on <out>/features.h5.
 
     \b
@@ -80,9 +83,9 @@ def train(ctx: RunContext, method, features_path, output_path, layers, units, ac
     features = Path(features_path) if features_path else ARTEFACTS["features"].path(ctx.out)
     if sweep is not None:
         n_seeds = seeds if seeds is not None else settings.sweep_full_seeds if full else None
-        return _sweep(ctx, settings, features, sweep, n_seeds, force)
-    if full or seeds is not None:
-        raise ConfigError("--full and --seeds only apply with --sweep")
+        return _sweep(ctx, settings, features, sweep, n_seeds, scheduler, force)
+    if full or seeds is not None or scheduler is not None:
+        raise ConfigError("--full, --seeds and --scheduler only apply with --sweep")
     out = Path(output_path) if output_path else ctx.path(model_file(settings.method))
     if not force and model_is_current(out, settings=settings, features=features, seed=ctx.seed):
         return ctx.echo(f"{out}: up to date (use --force to retrain)")
@@ -96,7 +99,7 @@ def train(ctx: RunContext, method, features_path, output_path, layers, units, ac
 
 
 def _sweep(ctx: RunContext, settings: TrainSettings, features: Path, sweep: str,
-           seeds: int | None, force: bool) -> None:
+           seeds: int | None, scheduler: str | None, force: bool) -> None:
     """``--sweep``: the tables under ``<out>/train_sweep/`` unless they are up to date."""
     folder = ctx.path(SWEEP_FOLDER)
     if not force and sweep_is_current(folder, sweep=sweep, settings=settings, features=features,
@@ -104,7 +107,8 @@ def _sweep(ctx: RunContext, settings: TrainSettings, features: Path, sweep: str,
         return ctx.echo(f"{folder}: {sweep} up to date (use --force to rerun)")
     result = run_sweep(
         features=load_features(features), sweep=sweep, settings=settings, seeds=seeds,
-        rng=ctx.rng(f"train.sweep.{sweep}"), extra_rng=ctx.rng("train.sweep.compare.extra"),
+        scheduler=scheduler, rng=ctx.rng(f"train.sweep.{sweep}"),
+        extra_rng=ctx.rng("train.sweep.compare.extra"),
         progress=lambda it, total: ctx.progress(it, total=total, desc=f"sweep {sweep}",
                                                 unit="run"))
     ctx.echo(f"{result.write(folder, seed=ctx.seed)}: {result.summary()}")

@@ -72,13 +72,16 @@ def build(ctx: RunContext, output_path, happy_csv, sad_csv, level_step, rate_hz,
 @trajectory.command("export")
 @click.option("--level", type=float, required=True, help="Emotion level in [1, 5].")
 # the choices are hoap3.EXPORT_FORMATS, spelled out so that --help does not import pinocchio
-@click.option("--format", "fmt", type=click.Choice(["csv", "ros"]), default="csv",
-              help="csv: one row per sample; ros: trajectory_msgs/JointTrajectory YAML/JSON.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "ros", "rosbag"]), default="csv",
+              help="csv: one row per sample; ros: trajectory_msgs/JointTrajectory YAML/JSON; "
+                   "rosbag: a ROS 2 bag folder (MCAP) with the JointTrajectory on "
+                   "/hoap3/joint_trajectory.")
 @click.option("--input", "input_path", type=click.Path(dir_okay=False), default=None,
               help=f"Trajectory library (default <out>/{_ARTEFACT.file}).")
-@click.option("--output", "output_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--output", "output_path", type=click.Path(), default=None,
               help="File to write (default <out>/trajectory_L<level>.csv or .yaml; a .json "
-                   "name gives JSON for --format ros).")
+                   "name gives JSON for --format ros), or the bag folder for --format rosbag "
+                   "(default <out>/trajectory_L<level>_bag).")
 @click.option("--exact/--nearest", default=False,
               help="Rebuild exactly at --level (re-verified) instead of the nearest stored level.")
 @click.pass_obj

@@ -20,6 +20,7 @@ kind                file (under ``<out>``)         made by
 ``xinren_imitation`` ``xinren_imitation.h5``       ``emoreact xinren imitate``
 ``trajectories``    ``trajectories.h5``            ``emoreact trajectory build``
 ``reaction``        ``react/<video stem>/reaction.h5``  ``emoreact react VIDEO``
+``react_summary``   ``react/summary.h5``           ``emoreact react VIDEO VIDEO ...``
 ==================  =============================  ===========================================
 """
 
@@ -88,6 +89,9 @@ ARTEFACTS: dict[str, ArtefactKind] = {k.key: k for k in (
                  "emoreact trajectory build", "HOAP-3 gesture library"),
     ArtefactKind("reaction", "reaction.h5", "emoreact.reaction", 1, "emoreact react VIDEO",
                  "reaction to a video"),
+    ArtefactKind("react_summary", "react/summary.h5", "emoreact.react_summary", 1,
+                 "emoreact react VIDEO VIDEO ...", "per-video summary of a batch reaction"),
+    ArtefactKind("policy", "policy.h5", "emoreact.policy", 1, "emoreact policy train", "approach/avoid Q-table"),
 )}
 
 

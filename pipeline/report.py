@@ -353,6 +353,95 @@ def _ratios(data, prefix: str = ""):
             yield from _ratios(v, f"{prefix}[{i}]")
 
 
+def _section_policy(out: Path, here: Path) -> str:
+    """Seed 003's approach/avoid Q-learning (§7.3, Tables 1-3) beside ours, from ``policy.h5``
+    (and, when `make bench` has run, the other readings of the thesis from its JSON)."""
+    import tomllib
+
+    kind = ARTEFACTS["policy"]
+    path = kind.path(out)
+    if not path.is_file():
+        return _missing(kind)
+    head = read_header(path, kind)
+    a = head["attrs"]
+    m, tgt, vi = a.get("metrics", {}), a.get("target", {}), a.get("value_iteration", {})
+    s = tomllib.loads(head["config"]).get("policy", {})
+    n_train, n_test = a.get("n_train"), a.get("n_test")
+    reached = (f"first ≥ {_fmt(tgt.get('ratio'), 2)} after {_fmt(tgt.get('seconds'), 2)} s "
+               f"({tgt.get('episode')} episodes)" if tgt.get("episode", -1) >= 0
+               else f"never ≥ {_fmt(tgt.get('ratio'), 2)} at a checkpoint")
+    rows = [
+        "| | seed 003 (Otalvaro & Khan, §7.3) | emoreact (`policy.h5`) |",
+        "|---|---|---|",
+        f"| grid, actions | 9×9, 8 (up, down, left, right, 4 diagonals) | "
+        f"{s.get('grid_size')}×{s.get('grid_size')}, 8, angle frame `{s.get('angle_frame')}` |",
+        f"| Table 1: learning rate | 0.1 | {s.get('alpha')} |",
+        f"| Table 1: discount | 1.0 | {s.get('gamma')} |",
+        f"| Table 1: EPS | 1.0, decreasing to 0 by the end of training | "
+        f"{s.get('epsilon_start')} → {s.get('epsilon_end')}, linear over the training episodes |",
+        f"| episodes | 80 % training (person moved every episode), 20 % testing; count not given | "
+        f"{n_train} training, {n_test} testing (greedy, no learning) |",
+        "| Table 2: reward system | 0 on reaching the positive person; a smaller punishment "
+        "towards it, a greater one away; a very high one at the negative person (values not in "
+        f"the seed's text) | 0 / −{s.get('punish_toward')} / −{s.get('punish_away')} / "
+        f"−{s.get('punish_negative')} (zone radius {s.get('negative_radius')}) |",
+        "| Table 3: angle code | 0–7, one per 45° between the robot's direction vector and the "
+        f"person's (the table's rows are not in the text) | 0–7, `{s.get('angle_bins')}` 45° "
+        "bins, counter-clockwise |",
+        "| state | distance, angle, negative near?, its angle within 1 cell | "
+        f"distance `{s.get('distance_code')}`, angle, near flag, negative's angle within "
+        f"{s.get('negative_sight')} cell(s) |",
+        "| result | no Q-learning number in the seed's text (§8.2 is missing); the abstract: "
+        "\"consistent in every conducted experiment having low variances\" | greedy return "
+        f"**{_fmt(m.get('return_ratio'))}** of the value-iteration optimum on the test "
+        f"episodes, optimal action in {_fmt(100 * m.get('optimal_action_fraction', 0), 1)} % "
+        f"of states, {_fmt(100 * m.get('reached', 0), 1)} % of test episodes reach the "
+        f"person, {m.get('negative_hits')} steps onto the negative person |",
+        f"| training time | — | {_fmt(a.get('train_seconds'), 1)} s for {n_train} episodes; "
+        f"{reached}; value iteration {_fmt(vi.get('seconds'), 2)} s ({vi.get('sweeps')} "
+        "sweeps) |",
+    ]
+    goal = m.get("return_ratio", 0) >= (tgt.get("ratio") or 0.99)
+    text = ["\n".join(rows), "",
+            f"**Verdict:** the thesis' setup is reproduced and its Q-learning "
+            f"{'reaches' if goal else 'does not reach'} the issue's goal of "
+            f"{_fmt(tgt.get('ratio'), 2)} of the optimal return, in seconds of training. Its "
+            "numbers cannot be compared: Tables 2–3 and the Q-learning results are not in the "
+            "seed's text. Read word for word (absolute actions, angle relative to the last move: "
+            "`angle_frame = \"literal\"`) the state does not say which way to go and Q-learning "
+            "fails; so does a punishment zone of one cell around the negative person that the "
+            "agent only sees once inside it (`negative_radius = 1`). Both readings are in the "
+            "table below when `make bench` has run."]
+    bench = out / "bench" / "bench_policy.json"
+    if bench.is_file():
+        try:
+            data = json.loads(bench.read_text(encoding="utf-8"))
+        except json.JSONDecodeError:
+            data = {}
+        var = data.get("variants", {})
+        seeds = data.get("seeds", {})
+        if var:
+            vrows = ["| reading (one change from the default) | optimal ÷ greedy return | "
+                     "optimal actions | episodes reaching the person | "
+                     "steps into the negative's zone |",
+                     "|---|---|---|---|---|"]
+            for name, v in var.items():
+                vrows.append(f"| `{name}` | {_fmt(v.get('final_return_ratio'))} | "
+                             f"{_fmt(100 * v.get('optimal_action_fraction', 0), 1)} % | "
+                             f"{_fmt(100 * v.get('reached', 0), 1)} % | "
+                             f"{v.get('negative_hits')} |")
+            text += ["", "\n".join(vrows)]
+        if seeds:
+            text += ["", f"Seeds 0–{seeds.get('n', 0) - 1}: final ratio "
+                         f"{', '.join(_fmt(x) for x in seeds.get('final_return_ratio', []))}; "
+                         f"{seeds.get('final_at_least_target')} of {seeds.get('n')} end at or "
+                         f"above the goal, first reached after a median "
+                         f"{_fmt(seeds.get('median_target_seconds'), 1)} s of training "
+                         "(`bench/bench_policy.py`)."]
+    text += ["", _figures(out, here, ["plots/policy_curve.png"])]
+    return "\n".join(text)
+
+
 SECTIONS: list[tuple[str, Callable[[Path, Path], str]]] = [
     ("Faces (`emoreact prepare`)", _section_data),
     ("Active Appearance Model (`emoreact fit-aam`, seed 000 §2)", _section_aam),
@@ -361,6 +450,8 @@ SECTIONS: list[tuple[str, Callable[[Path, Path], str]]] = [
     ("HOAP-3 reactions and torque margins (`emoreact trajectory`, seed 000 §4)",
      _section_trajectory),
     ("End to end (`emoreact react`)", _section_react),
+    ("Approach or avoid: Q-learning vs value iteration (`emoreact policy`, seed 003 §7.3, "
+     "Tables 1–3)", _section_policy),
     ("Speed and accuracy benchmarks (`make bench`)", _section_bench),
 ]
 

@@ -31,6 +31,7 @@ STREAMS: dict[str, tuple[int, ...]] = {
     "xinren.imitate": (5, 3),          # performer series
     "trajectory.demonstrations": (6,),  # teacher demonstrations' noise
     "react.xinren": (7,),              # the XIN-REN servo series' simulated robot face
+    "policy.train": (8,),              # approach/avoid grid: placements, exploration, test episodes
 }
 
 

@@ -217,6 +217,10 @@ STAGES = [
                          a / "xinren_fk.h5"]},
           overrides={"annotate": False},
           needs=("prepare video", "fit-aam", "train", "trajectory build", "xinren fit-fk")),
+    Stage("policy train", "policy", "policy",
+          lambda o, a: ["policy", "train", "--episodes", "500", "--no-plots"],
+          lambda o: {o / "policy.h5": "emoreact.policy"},
+          overrides={"episodes": 500}),
 ]
 BY_NAME = {s.name: s for s in STAGES}
 
@@ -492,6 +496,8 @@ CASES = [
     ("react", "wrong schema", ["--aam", "{a}/model.h5"], 1, "emoreact.aam"),
     ("react", "impossible option", ["--max-frames", "-1"], 1, "--max-frames"),
     ("react", "failing check", ["--model", "{other_model}", "--force"], 1, "feature"),
+    ("policy train", "impossible option", ["--episodes", "5", "--force"], 1, "episodes"),
+    ("policy train", "usage", ["--angle-frame", "polar"], 2, "--angle-frame"),
 ] + [(s.name, "unknown config key", ["<config>"], 1, "no_such_key") for s in STAGES] + [
     (s.name, "config value of the wrong type", ["<config:type>"], 1, "must be a number")
     for s in STAGES]
@@ -525,7 +531,8 @@ def test_bad_input_is_one_line_touches_nothing_and_debug_shows_traceback(build, 
         config, extra = _bad_config(build, stage.section), []
     elif extra == ["<config:type>"]:
         key = {"prepare": "subjects", "xinren": "samples", "trajectory": "level_step",
-               "fit_aam": "tolerance", "train": "de_generations", "react": "kalman_q"}
+               "fit_aam": "tolerance", "train": "de_generations", "react": "kalman_q",
+               "policy": "episodes"}
         config = _bad_config(build, stage.section, f'{key[stage.section]} = "zero"')
         extra = []
     extra = _case_argv(build, stage, extra)

@@ -523,3 +523,42 @@ def test_library_sweep_equals_the_cli_sweep(tmp_path):
                                 seeds=2)
         assert not sweep_is_current(d, sweep="table1", settings=settings, features=features,
                                     seed=0, seeds=3)
+
+
+def test_sweep_on_a_dask_cluster_is_the_local_pool_sweep(tmp_path):
+    """``train --sweep --scheduler``: the same runs on a Dask LocalCluster (2 single-threaded
+    workers) give the local pool's results bit for bit, and its tables (timing columns
+    excepted)."""
+    from dask.distributed import LocalCluster
+
+    features = _write_features(tmp_path / "features.h5", n=200)
+    settings = TrainSettings(units=4, table1_epochs=8, sweep_workers=2)
+    pool = run_sweep(features=load_features(features), sweep="table1", settings=settings,
+                     seeds=2, rng=stream(0, "train.sweep.table1"))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[train]\ntable1_epochs = 8\nsweep_workers = 2\n")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        there = run_sweep(features=load_features(features), sweep="table1", settings=settings,
+                          seeds=2, rng=stream(0, "train.sweep.table1"),
+                          scheduler=cluster.scheduler_address)
+        r = _run(["--config", str(cfg), "--out", str(tmp_path), "train", "--units", "4",
+                  "--seeds", "2", "--sweep", "table1", "--scheduler", cluster.scheduler_address])
+    assert r.exit_code == 0, r.output
+    keys = ("cell", "rep", "seed", "mae", "success", "accuracy3", "within1", "val_mae", "steps")
+    assert len(pool.results) == len(there.results) == 32
+    for a, b in zip(pool.results, there.results):
+        assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
+        assert a["curve_train"].tobytes() == b["curve_train"].tobytes()
+        assert a["curve_val"].tobytes() == b["curve_val"].tobytes()
+    lib, dask = pool.write(tmp_path / "pool", seed=0), tmp_path / "train_sweep"
+    for name in ("table1_runs.csv", "table1.csv"):
+        rows = [[line.split(",") for line in (d / name).read_text().splitlines()]
+                for d in (dask, lib)]
+        timing = {i for i, c in enumerate(rows[0][0]) if c.startswith("seconds")}
+        assert [[v for i, v in enumerate(row) if i not in timing] for row in rows[0]] == \
+            [[v for i, v in enumerate(row) if i not in timing] for row in rows[1]], name
+    assert sweep_is_current(dask, sweep="table1", settings=settings, features=features, seed=0,
+                            seeds=2)
+    r = _run(["--out", str(tmp_path), "train", "--scheduler", "tcp://127.0.0.1:9"])
+    assert r.exit_code != 0 and "--sweep" in r.output

@@ -6,6 +6,7 @@ import tomllib
 
 import numpy as np
 import pytest
+import scipy.linalg
 from click.testing import CliRunner
 
 from emoreact.cli.main import cli
@@ -17,10 +18,13 @@ from emoreact.pipeline.streams import stream
 from emoreact.pipeline.xinren import (FK_KINDS, NOSE_TIP, FaceRobotSimulator, FKModel,
                                       FKModelSet, SimulatorSettings, XinrenSamples,
                                       XinrenSettings, align_to, collect_samples,
-                                      evaluate_imitation, fit_fk, fit_fk_model, fitted_settings,
-                                      imitate, load_fk, neutral_shape, predictor_weights,
-                                      retarget_68_to_48, similarity_metrics, solve_ik)
+                                      evaluate_imitation, fit_fk, fit_fk_model, fit_jaeckel,
+                                      fitted_settings, imitate, load_fk, neutral_shape,
+                                      predictor_weights, retarget_68_to_48, similarity_metrics,
+                                      solve_ik)
+from emoreact.pipeline.xinren._fk import _monomials
 from emoreact.pipeline.xinren._ik import ik_objective
+from emoreact.pipeline.xinren._regress import least_squares
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +63,8 @@ def test_settings_defaults_are_default_toml():
     ({"solver": "magic"}, "solver must be one of gn, lbfgsb, penalty"),
     ({"gamma": 0.0}, "gamma"),
     ({"bp_components": 97}, "bp_components"),
+    ({"lstsq_rcond": 0.0}, "lstsq_rcond"),
+    ({"lstsq_rcond": 1.0}, "lstsq_rcond"),
     ({"g_sweep": [0.0, 1.2]}, "g_sweep"),
     ({"g_sweep": []}, "g_sweep"),
     ({"b_s": 0.0}, "b_s"),
@@ -118,6 +124,83 @@ def test_energy_fit_recovers_A_in_an_exact_energy_world():
     # the linear comparator cannot represent this world exactly
     lin = fit_fk_model("linear", c, s, s0, c0)
     assert np.abs(lin.predict(c[:200]) - s[:200]).max() > 0.1
+
+
+# ------------------------------------------------------------------- well-posed regressions
+
+#: no term of a fitted model may reach this many times the largest target it was fitted to: a
+#: term that large only cancels against others, the signature of an ill-posed fit (the Jaeckel
+#: map fitted by plain least squares had terms 1e3-1e4 times the servo range)
+TERM_BOUND = 100.0
+
+
+def _largest_term(coef, x, y):
+    """max over (input j, output k) of |coef_jk| max_n |x_nj|, relative to max |y|."""
+    return float((np.abs(coef) * np.abs(x).max(axis=0)[:, None]).max() / np.abs(y).max())
+
+
+def _designs(samples, models):
+    """(name, coefficients, design, targets) of every regression of the study."""
+    c, s, s0, c0 = samples.fit_arrays()
+    x = (c - c0) / 255.0
+    ds = s.reshape(len(s), -1) - s0.reshape(-1)
+    bp = models["bp"].params
+    h = np.tanh(x @ bp["W1"] + bp["b1"])
+    return [
+        ("energy", models["energy"].params["A"].T, x * np.abs(x), ds * np.abs(ds)),
+        ("linear", models["linear"].params["W"], np.c_[np.ones(len(x)), x], ds),
+        ("cubic", models["cubic"].params["W"], _monomials(x), ds),
+        ("bp", np.r_[bp["W2"], bp["b2"][None]], np.c_[h, np.ones(len(h))],
+         (ds - ds.mean(axis=0)) @ bp["comps"].T),
+        ("jaeckel", fit_jaeckel(c, s, s0).coef, np.c_[np.ones(len(ds)), ds], c),
+    ]
+
+
+def test_every_regression_is_well_posed_and_its_terms_bounded(samples, models):
+    for name, coef, x, y in _designs(samples, models):
+        assert _largest_term(coef, x, y) < TERM_BOUND, name
+    for kind, fk in models.items():
+        assert 1.0 <= fk.fit["condition"] < 1e3, kind
+    # the Jaeckel design: the nose tip (rows 1 + 2 * NOSE_TIP + (0, 1)) is the alignment's fixed
+    # point, constant, and the alignment's rotation leaves one exactly collinear direction
+    c, s, s0, _ = samples.fit_arrays()
+    jk = fit_jaeckel(c, s, s0)
+    assert jk.dropped == (1 + 2 * NOSE_TIP, 2 + 2 * NOSE_TIP)
+    assert np.all(jk.coef[list(jk.dropped)] == 0.0)
+    assert jk.rank == 97 - 2 - 1 and jk.condition < 1e3 and jk.design_condition > 1e12
+    # the bound catches the plain least-squares fit this replaced
+    ds = s.reshape(len(s), -1) - s0.reshape(-1)
+    design = np.c_[np.ones(len(ds)), ds]
+    plain = scipy.linalg.lstsq(design, c, lapack_driver="gelsd")[0]
+    assert _largest_term(plain, design, c) > TERM_BOUND
+    # and the cut costs (almost) nothing the data determine: the servos are fitted as well
+    rms = lambda w: np.sqrt(np.mean((design @ w - c) ** 2))  # noqa: E731
+    assert rms(plain) <= rms(jk.coef) < 1.01 * rms(plain)
+
+
+def test_least_squares_drops_constant_inputs_and_cuts_collinear_ones():
+    rng = np.random.default_rng(0)
+    x = np.c_[np.ones(300), rng.normal(size=(300, 3))]
+    y = x @ rng.normal(size=(4, 2)) + rng.normal(0, 0.01, (300, 2))
+    good = least_squares(x, y, rcond=1e-6, intercept=0)
+    # a well-posed design is solved exactly as plain gelsd solves it, bit for bit
+    assert good.coef.tobytes() == scipy.linalg.lstsq(x, y, lapack_driver="gelsd",
+                                                     check_finite=False)[0].tobytes()
+    assert good.dropped == () and good.rank == 4
+    assert good.condition == pytest.approx(np.linalg.cond(x)) == good.design_condition
+    # a constant column and an exact copy of another
+    bad = np.c_[x, np.full(300, 0.25), x[:, 1] * 2.0]
+    fit = least_squares(bad, y, rcond=1e-6, intercept=0)
+    assert fit.dropped == (4,) and fit.coef[4].tolist() == [0.0, 0.0] and fit.rank == 4
+    assert fit.condition < 10 and fit.design_condition > 1e12
+    np.testing.assert_allclose(bad @ fit.coef, x @ good.coef, atol=1e-9)
+    # minimum norm: the two copies share the weight instead of cancelling huge ones
+    assert np.abs(fit.coef).max() < 2 * np.abs(good.coef).max()
+    assert fit.record()["dropped"] == [4] and fit.record()["inputs"] == 6
+    with pytest.raises(InputError, match="every input is constant"):
+        least_squares(np.ones((10, 2)), y[:10], rcond=1e-6)
+    with pytest.raises(InputError, match="samples for"):
+        least_squares(x[:3], y[:3], rcond=1e-6)
 
 
 @pytest.mark.parametrize("kind", FK_KINDS)
@@ -365,12 +448,22 @@ def test_cli_collect_fit_imitate_and_errors(tmp_path):
     assert (out / "xinren" / "table2.md").read_text().count("Verdict") == 1
     assert "(2 random 600/100 partitions)" in (out / "xinren" / "table2.md").read_text()
     assert (out / "xinren" / "fig4_point_deviation.png").stat().st_size > 1000
+    fk_art = read_artefact(out / "xinren_fk.h5", ARTEFACTS["xinren_fk"])
+    cond = fk_art.attrs["conditioning"]
+    assert set(cond) == {*FK_KINDS, "jaeckel"} and cond["jaeckel"]["dropped"] == [5, 6]
+    assert fk_art["evaluation/condition"].shape == (4, 2)
+    table2 = (out / "xinren" / "table2.md").read_text()
+    assert "| Condition number |" in table2 and "Jaeckel" not in table2
     r = _run(["--out", str(out), "xinren", "imitate"], cfg)
     assert r.exit_code == 0, r.output
     im = read_artefact(out / "xinren_imitation.h5", ARTEFACTS["xinren_imitation"])
     assert im["performer_servos_proposed"].min() >= 0 and im["performer_servos_proposed"].max() <= 255
     assert len(im.attrs["table5"]) == 4
     assert (out / "xinren" / "table5.csv").exists()
+    assert [r["fit_condition"] for r in im.attrs["table5"]] == [
+        cond[k]["condition"] for k in ("jaeckel", "cubic", "bp", "energy")]
+    table5 = (out / "xinren" / "table5.md").read_text()
+    assert "Fit condition number" in table5 and "2 constant input(s) dropped" in table5
     # a second run finds everything current
     r = CliRunner().invoke(cli, ["--config", str(cfg), "--out", str(out), "xinren", "imitate"])
     assert r.exit_code == 0 and "up to date" in r.output

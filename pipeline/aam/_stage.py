@@ -21,6 +21,7 @@ import numpy as np
 from ..artefacts import is_current, write_artefact
 from ..errors import ConfigError, InputError
 from ..registry import ARTEFACTS
+from ..threads import stage_threads
 from ._algorithms import ALGORITHMS
 from ._build import build_aam
 from ._detect import init_shape_from_box
@@ -230,6 +231,7 @@ def _identity(it: Iterable, **_: Any) -> Iterable:
     return it
 
 
+@stage_threads()
 def build_and_fit(*, dataset: FaceDataset, settings: FitAAMSettings,
                   rng_build: np.random.Generator, rng_figure: np.random.Generator | None = None,
                   model: AAM | None = None, progress: Progress | None = None,

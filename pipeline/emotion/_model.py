@@ -20,6 +20,7 @@ import numpy as np
 from ..artefacts import is_current, read_artefact, write_artefact
 from ..errors import ArtefactError, ConfigError, InputError
 from ..registry import ARTEFACTS
+from ..threads import stage_threads
 from ._backprop import run_backprop
 from ._data import BASELINES, FeatureSplits, Standardiser, evaluate, feature_baseline, \
     subject_baselines
@@ -217,6 +218,7 @@ def baseline_relative(splits: FeatureSplits, rule: str) -> dict:
     return {k: splits.X[k].astype(np.float64) - B[k] for k in ("train", "val", "test")}
 
 
+@stage_threads()
 def train_emotion(*, features: FeatureSplits, settings: TrainSettings, rng: np.random.Generator,
                   callback: Callable[[str, int, float, float], None] | None = None
                   ) -> "TrainedModel":

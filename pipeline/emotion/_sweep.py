@@ -3,8 +3,10 @@ equal-wall-clock comparison of the trainers.
 
 Each cell is trained with several seeds on the same split; independent (cell, seed) runs go to a
 small pool of worker processes (``spawn``, single-threaded BLAS each: the second core is used for
-seeds, not for BLAS threads). Seeds are derived from the caller's Generator, so a sweep is
-reproducible; wall-clock times are not.
+seeds, not for BLAS threads), or to the workers of an existing Dask cluster (``scheduler``: the
+training rows are sent to each worker once, every run is single-threaded there too). Seeds are
+derived from the caller's Generator and travel with each run, so a sweep is reproducible and its
+tables do not depend on where it ran (one process, the pool or a cluster); wall-clock times do.
 
 Table 2's header in the seed reads "Learning rate η" for its second column, but the text says the
 varied parameters are population and *generations* (2, 20, 200): we read the column as generations.
@@ -147,8 +149,35 @@ def _run_one(splits: FeatureSplits, task: tuple[int, int, TrainSettings, int]) -
             "curve_train": model.curve["train"], "curve_val": model.curve["val"]}
 
 
+def _run_on_dask_worker(splits: FeatureSplits, task: tuple[int, int, TrainSettings, int]) -> dict:
+    """One run on a Dask worker, single-threaded as in the local pool (a worker started by hand
+    may have any BLAS thread count; the same thread count gives the same bits)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_one(splits, task)
+
+
+def _run_on_dask(address: str, splits: FeatureSplits, tasks: list, order: list[int],
+                 results: list, wrap: Callable[[Any, int], Any]) -> None:
+    """The runs ``tasks`` (longest first: ``order``) on the Dask cluster at ``address``."""
+    from dask.distributed import Client, as_completed
+
+    try:
+        client = Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError(f"--scheduler {address}: no Dask scheduler answers there "
+                          f"({' '.join(str(exc).split())})") from None
+    with client:
+        data = client.scatter(splits, broadcast=True)  # the rows go to each worker once
+        futures = {client.submit(_run_on_dask_worker, data, tasks[i], pure=False,
+                                 priority=len(order) - rank): i for rank, i in enumerate(order)}
+        for fut in wrap(as_completed(list(futures), loop=client.loop), len(tasks)):
+            results[futures[fut]] = fut.result()
+
+
 def run_cells(splits: FeatureSplits, cells: list[dict], n_seeds: int, rng: np.random.Generator,
-              *, workers: int = 2,
+              *, workers: int = 2, scheduler: str | None = None,
               progress: Callable[[Any, int], Any] | None = None) -> list[dict]:
     """Train every cell with ``n_seeds`` seeds; returns one result dict per run, in task order.
 
@@ -163,8 +192,16 @@ def run_cells(splits: FeatureSplits, cells: list[dict], n_seeds: int, rng: np.ra
         Draws the run seeds.
     workers : int
         Worker processes; 1 runs in this process.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:8786``): the runs go to its workers
+        instead (``workers`` is then not used); the results are the same.
     progress : callable, optional
         ``progress(iterable, total)`` wrapping the completion loop (e.g. a tqdm bar).
+
+    Raises
+    ------
+    ConfigError
+        ``n_seeds < 1``, ``workers < 1``, or no Dask scheduler at ``scheduler``.
     """
     if n_seeds < 1:
         raise ConfigError(f"sweep needs at least one seed per cell, got {n_seeds}")
@@ -180,6 +217,9 @@ def run_cells(splits: FeatureSplits, cells: list[dict], n_seeds: int, rng: np.ra
     order = sorted(range(len(tasks)), key=lambda i: -cost[i])
     results: list[dict | None] = [None] * len(tasks)
     wrap = progress or (lambda it, total: it)
+    if scheduler is not None:
+        _run_on_dask(scheduler, splits, tasks, order, results, wrap)
+        return results  # type: ignore[return-value]
     if workers == 1:
         for i in wrap(order, len(tasks)):
             results[i] = _run_one(splits, tasks[i])
@@ -219,6 +259,7 @@ def summarise(cells: list[dict], results: list[dict]) -> list[dict]:
 def run_sweep(*, features: FeatureSplits, sweep: str, settings: TrainSettings,
               rng: np.random.Generator, extra_rng: np.random.Generator | None = None,
               seeds: int | None = None, workers: int | None = None,
+              scheduler: str | None = None,
               progress: Callable[[Any, int], Any] | None = None) -> "SweepResult":
     """Run sweep ``sweep`` (Table 1, Table 2 / Fig. 19, or the trainer comparison) on ``features``.
 
@@ -238,6 +279,9 @@ def run_sweep(*, features: FeatureSplits, sweep: str, settings: TrainSettings,
         Seeds per cell, >= 1 (default ``settings.sweep_seeds``).
     workers : int, optional
         Worker processes (default ``settings.sweep_workers``).
+    scheduler : str, optional
+        Address of an existing Dask scheduler: the runs go to its workers, with the same results
+        (:func:`run_cells`).
     progress : callable, optional
         ``progress(iterable, total)`` wrapping the completion loop (e.g. a tqdm bar).
 
@@ -251,7 +295,8 @@ def run_sweep(*, features: FeatureSplits, sweep: str, settings: TrainSettings,
     workers = int(settings.sweep_workers if workers is None else workers)
     t0 = time.perf_counter()
     cells = build_cells(sweep, settings)
-    results = run_cells(features, cells, n_seeds, rng, workers=workers, progress=progress)
+    results = run_cells(features, cells, n_seeds, rng, workers=workers, scheduler=scheduler,
+                        progress=progress)
     if sweep == "compare":
         rows = summarise(cells, results)
         med = {r["key"][0]: float(np.median([x["seconds"] for x in results
@@ -259,7 +304,7 @@ def run_sweep(*, features: FeatureSplits, sweep: str, settings: TrainSettings,
         extra = build_cells(sweep, settings,
                             equal_time={"bp": med["backprop"], "de": med["de"]})[3:]
         more = run_cells(features, extra, n_seeds, rng if extra_rng is None else extra_rng,
-                         workers=workers, progress=progress)
+                         workers=workers, scheduler=scheduler, progress=progress)
         for r in more:
             r["cell"] += len(cells)
         cells, results = cells + extra, results + more

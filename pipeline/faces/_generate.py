@@ -17,6 +17,7 @@ import numpy as np
 
 from ..dataset import EXPRESSIONS, FaceDataset, Provenance, subject_split
 from ..errors import ConfigError
+from ..threads import stage_threads
 from ._expression import OTHER_EXPRESSIONS, apply_controls, expression_controls, level_controls
 from ._render import Identity, Scene, draw_background, make_identity, project, render_face
 from ._settings import PrepareSettings
@@ -125,6 +126,7 @@ def synthetic_provenance(settings: PrepareSettings) -> Provenance:
                       inputs=(shape_modes_path(),))
 
 
+@stage_threads()
 def render_dataset(*, settings: PrepareSettings, rng: np.random.Generator,
                    progress: Callable[..., Iterable] | None = None) -> FaceDataset:
     """Render the synthetic face data set (``emoreact prepare``).

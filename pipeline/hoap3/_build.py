@@ -26,6 +26,7 @@ import numpy as np
 from ..artefacts import input_record, is_current, write_artefact
 from ..errors import ConfigError, InputError
 from ..registry import ARTEFACTS
+from ..threads import stage_threads
 from ._gesture import GesturePlan, Trajectory, level_grid, plan_from_demonstration
 from ._library import build_trajectories, level_key
 from ._robot import Limits, Robot, load_robot, urdf_path
@@ -287,6 +288,7 @@ class LibraryBuild:
         return msg
 
 
+@stage_threads()
 def build_trajectory_library(*, settings: TrajectorySettings, rng: np.random.Generator | None,
                              robot: Robot | None = None,
                              demos: Mapping[str, Demonstration] | None = None,

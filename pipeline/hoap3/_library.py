@@ -1,6 +1,8 @@
 """The per-level trajectory library in memory (``trajectories.h5``, registry kind
 ``trajectories``; layout in :mod:`._build`), the trajectory of any level, and the CSV / ROS
-``trajectory_msgs/JointTrajectory`` exports (``emoreact trajectory export``)."""
+``trajectory_msgs/JointTrajectory`` exports (``emoreact trajectory export``: YAML/JSON, or a ROS 2
+bag through :mod:`emoreact.pipeline.ros`). Every exported JointTrajectory passes
+:func:`emoreact.pipeline.ros.check_joint_trajectory`, the rules controllers enforce."""
 
 from __future__ import annotations
 
@@ -36,8 +38,10 @@ __all__ = [
     "trajectory_for_level",
 ]
 
-#: ``emoreact trajectory export --format`` choices
-EXPORT_FORMATS = ("csv", "ros")
+#: ``emoreact trajectory export --format`` choices: CSV, a JointTrajectory as YAML/JSON, a ROS 2
+#: bag folder (MCAP) holding the JointTrajectory
+EXPORT_FORMATS = ("csv", "ros", "rosbag")
+_FILE_SUFFIXES = (".csv", ".yaml", ".yml", ".json", ".mcap", ".db3", ".bag")
 
 
 def trajectory_for_level(robot: Robot, limits: Limits, plans: dict[str, GesturePlan],
@@ -219,14 +223,14 @@ def load_library(path: str | Path) -> TrajectoryLibrary:
 
 @dataclass
 class TrajectoryExport:
-    """One level's trajectory, ready to write as CSV or as a ROS message
+    """One level's trajectory, ready to write as CSV, as a ROS message or as a ROS 2 bag
     (:func:`export_trajectory`).
 
     Attributes
     ----------
     trajectory : Trajectory
     joint_names : list of str
-    fmt : {"csv", "ros"}
+    fmt : {"csv", "ros", "rosbag"}
     """
 
     trajectory: Trajectory
@@ -235,19 +239,31 @@ class TrajectoryExport:
 
     @property
     def file_name(self) -> str:
-        """The default file name, ``trajectory_L<level:.2f>.csv`` (or ``.yaml`` for ROS)."""
-        ext = ".csv" if self.fmt == "csv" else ".yaml"
+        """The default file name, ``trajectory_L<level:.2f>.csv`` (``.yaml`` for ros; for rosbag
+        the bag folder ``trajectory_L<level:.2f>_bag``)."""
+        ext = {"csv": ".csv", "ros": ".yaml", "rosbag": "_bag"}[self.fmt]
         return f"trajectory_L{self.trajectory.level:.2f}{ext}"
 
     def write(self, path: str | Path) -> Path:
-        """Write to ``path`` (csv: a ``.csv`` name; ros: ``.yaml``/``.yml``, or ``.json``).
+        """Write to ``path`` (csv: a ``.csv`` name; ros: ``.yaml``/``.yml``, or ``.json``;
+        rosbag: a bag folder, see :func:`emoreact.pipeline.ros.trajectory_bag`).
 
         Raises
         ------
         ConfigError
-            A file name the format cannot write.
+            A file name the format cannot write (for rosbag: a file name, a file, or a folder
+            that is not a ROS 2 bag).
         """
         p = Path(path)
+        if self.fmt == "rosbag":
+            from ..ros import trajectory_bag
+
+            if p.suffix.lower() in _FILE_SUFFIXES:
+                raise ConfigError(f"{p}: --format rosbag writes a bag folder; give a folder name "
+                                  f"without {p.suffix}")
+            return trajectory_bag(self.trajectory, self.joint_names, p)
+        if p.is_dir():
+            raise ConfigError(f"{p}: is a folder; --format {self.fmt} writes a file")
         if self.fmt == "csv":
             if p.suffix.lower() != ".csv":
                 raise ConfigError(f"{p}: --format csv needs a .csv file name")
@@ -271,7 +287,7 @@ def export_trajectory(library: TrajectoryLibrary | str | Path, *, level: float,
         The library, or its ``trajectories.h5`` (read after ``level`` and ``fmt`` are checked).
     level : float
         Emotion level in [1, 5].
-    fmt : {"csv", "ros"}
+    fmt : {"csv", "ros", "rosbag"}
     exact : bool
         Rebuild exactly at ``level`` and re-verify (:meth:`TrajectoryLibrary.at_level`) instead
         of taking the nearest stored level.
@@ -338,9 +354,16 @@ def _yaml_list(xs: list[float]) -> str:
 
 def export_ros(traj: Trajectory, names: list[str], path: str | Path) -> Path:
     """Write :func:`ros_message` as JSON (``.json``) or YAML (``.yaml``/``.yml``, block style with
-    flow lists, as ``rostopic echo`` prints it)."""
+    flow lists, as ``rostopic echo`` prints it).
+
+    The message keeps the RNEA torques as ``effort`` (a record of the verified gesture, as it
+    always has) and otherwise passes :func:`emoreact.pipeline.ros.check_joint_trajectory`.
+    """
+    from ..ros import check_joint_trajectory
+
     p = Path(path)
     msg = ros_message(traj, names)
+    check_joint_trajectory(msg, joints=names, allow_effort=True)
     suffix = p.suffix.lower()
     if suffix == ".json":
         text = json.dumps(msg, indent=1)

@@ -12,10 +12,14 @@ Its parts (pure functions and small classes over numpy arrays):
   out-of-range gate :func:`novelty_score` / :func:`trusted_frames`),
   :func:`gesture_law` and :func:`plan_hoap3` (the verified HOAP-3 joint plan),
   :func:`imitate_face` (the XIN-REN servo series);
+* many videos — :func:`react_batch` (here, in local worker processes or on a Dask cluster) →
+  :class:`BatchResult` of :class:`VideoRow`, which writes ``react/summary.csv`` and ``.h5``;
 * drawing and outputs — :func:`annotate_frame`, :func:`stick_figure`, :class:`VideoSink`,
   :func:`plot_level`, :func:`write_frames_csv`.
 """
 
+from ._batch import (VIDEO_SUFFIXES, BatchResult, VideoRow, batch_folders, expand_videos,
+                     react_batch)
 from ._draw import PANEL_WIDTH, VideoSink, annotate_frame, arm_points, stick_figure
 from ._frames import IMAGE_SUFFIXES, Frame, VideoInfo, iter_frames, probe_video
 from ._models import ModelFiles, ReactionModels
@@ -32,6 +36,7 @@ from ._xinren import XinrenPlan, imitate_face, neutral_face
 
 __all__ = [
     "ModelFiles", "Reaction", "ReactionModels", "ReactSettings", "react_video", "reaction_folder",
+    "BatchResult", "VideoRow", "VIDEO_SUFFIXES", "batch_folders", "expand_videos", "react_batch",
     "IMAGE_SUFFIXES", "Frame", "VideoInfo", "iter_frames", "probe_video",
     "SMOOTHERS", "exponential_level", "kalman_level", "smooth_level",
     "Gesture", "ReactionSchedule", "schedule_reactions",

@@ -17,6 +17,7 @@ from ..artefacts import input_record, is_current, read_artefact, write_artefact
 from ..errors import ArtefactError, InputError
 from ..registry import ARTEFACTS
 from ..streams import stream
+from ..threads import stage_threads
 from ._draw import VideoSink, annotate_frame
 from ._frames import VideoInfo, iter_frames, probe_video
 from ._models import ReactionModels
@@ -237,6 +238,7 @@ class Reaction:
             for k, r in self.models.files.items())
 
 
+@stage_threads()
 def react_video(video: str | Path | VideoInfo, *, models: ReactionModels,
                 settings: ReactSettings | None = None, seed: int = 0,
                 progress: Progress | None = None) -> Reaction:

@@ -17,6 +17,10 @@ it) and ``summary()``. For imitating a face elsewhere (``emoreact react``):
 - :func:`imitate` — Algorithm 2: target shapes -> servo commands (T, 7).
 - :class:`FaceRobotSimulator` — plays servo commands on the simulated face.
 - :func:`similarity_metrics` — G^S, G^T, G^D.
+
+Every least-squares fit of the study (the FK models, the Jaeckel map) goes through
+:func:`least_squares`: constant inputs dropped, collinear directions cut, condition number
+reported (issue 12).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from ._ik import imitate, predictor_weights, solve_ik, solve_ik_batch
 from ._layout import (CORRESPONDENCE_68, FACE_H, FACE_W, N_POINTS, NOSE_TIP, REGIONS,
                       neutral_shape, retarget_68_to_48)
 from ._metrics import fk_deviations, rmse_c, similarity_metrics
+from ._regress import LeastSquares, least_squares
 from ._report import fk_report, imitation_report
 from ._sequences import CATEGORIES, animator_sequences, performer_sequences
 from ._settings import IK_SOLVERS, SimulatorSettings, XinrenSettings
@@ -48,6 +53,7 @@ __all__ = [
     "FaceRobotSimulator", "N_SERVOS", "SERVO_NAMES",
     # building blocks
     "FKModel", "FK_KINDS", "fit_fk_model", "energy_features", "fit_jaeckel", "fk_tables",
+    "LeastSquares", "least_squares",
     "FK_LABELS", "predictor_weights", "solve_ik", "solve_ik_batch",
     "align_to", "neutral_shape", "CORRESPONDENCE_68", "REGIONS", "NOSE_TIP", "N_POINTS",
     "FACE_W", "FACE_H", "fk_deviations", "rmse_c", "run_method", "METHODS", "CATEGORIES",

@@ -9,6 +9,10 @@ Comparators of Table V (simplified, each on the same data and the same sequences
 * Jaeckel et al. [7] — a linear mapping from the face's deformation to the servos, learned from
   the collected samples by least squares (``C = C0 + b + W (S - S0)``, the partial-least-squares
   mapping reduced to ordinary least squares), applied frame by frame and clipped into [0, 255].
+  The aligned shapes have constant and collinear coordinates (the nose tip is the alignment's
+  fixed point), so the fit drops those inputs and cuts the collinear direction
+  (:func:`~._regress.least_squares`, ``[xinren] lstsq_rcond``); fitted as plain least squares
+  its map had entries of 2.2e12 counts per px.
 * Trovato et al. [13] — a cubic polynomial FK and, per frame, the bounded least-squares inverse
   (Eq. 9, no smoothness term), warm-started at the previous frame.
 * Habib et al. [14] — the BP network FK and, per frame, an evolutionary (genetic-style) search of
@@ -27,10 +31,12 @@ from scipy import stats
 from scipy.optimize import differential_evolution
 
 from ..errors import ConfigError
-from ._fk import FK_KINDS, FKModel, _lstsq, fit_fk_model
+from ..threads import stage_threads
+from ._fk import FK_KINDS, FKModel, fit_fk_model
 from ._ik import imitate, predictor_weights, solve_ik, solve_ik_batch
 from ._layout import FACE_H, FACE_W, REGIONS, retarget_68_to_48
 from ._metrics import fk_deviations, rmse_c, similarity_metrics
+from ._regress import LeastSquares, least_squares
 from ._sequences import animator_sequences, performer_sequences
 from ._settings import XinrenSettings
 from ._simulator import FaceRobotSimulator
@@ -42,6 +48,8 @@ __all__ = ["collect_samples", "fit_fk", "evaluate_imitation", "fit_jaeckel", "ru
 FK_LABELS = {"energy": "Our proposed model (energy)", "linear": "Linear model",
              "bp": "BP model [33]", "cubic": "Cubic polynomial model"}
 METHODS = ("jaeckel", "trovato", "habib", "proposed")
+#: the fit each method of Table V rests on: the Jaeckel map or the FK model of its IK
+METHOD_FITS = {"jaeckel": "jaeckel", "trovato": "cubic", "habib": "bp", "proposed": "energy"}
 METHOD_LABELS = {"jaeckel": "Jaeckel method [7] (linear)", "trovato": "Trovato method [13] (cubic)",
                  "habib": "Habib method [14] (NN + genetic)", "proposed": "Our proposed method"}
 
@@ -55,6 +63,7 @@ def _say(progress: Progress | None):
 # -------------------------------------------------------------------------------- collection
 
 
+@stage_threads()
 def collect_samples(*, settings: XinrenSettings, rng: np.random.Generator,
                     progress: Progress | None = None) -> XinrenSamples:
     """Algorithm 1: ``settings.samples`` random servo vectors, each held for one camera frame,
@@ -102,11 +111,31 @@ def collect_samples(*, settings: XinrenSettings, rng: np.random.Generator,
 # ----------------------------------------------------------------------------------- FK study
 
 
-def fit_jaeckel(c: np.ndarray, s: np.ndarray, s0: np.ndarray) -> np.ndarray:
-    """The linear inverse mapping of the Jaeckel comparator: ``W`` (97, 7) with
-    ``C = [1, (S - S0)] W`` fitted by least squares on the collected samples."""
+def fit_jaeckel(c: np.ndarray, s: np.ndarray, s0: np.ndarray, *,
+                settings: XinrenSettings | None = None) -> LeastSquares:
+    """The linear inverse mapping of the Jaeckel comparator, fitted by least squares on the
+    collected samples with constant inputs dropped and collinear directions cut.
+
+    Parameters
+    ----------
+    c : ndarray, shape (K, 7)
+        Servo commands (counts).
+    s : ndarray, shape (K, 48, 2)
+        Aligned shapes (px).
+    s0 : ndarray, shape (48, 2)
+    settings : XinrenSettings, optional
+        ``lstsq_rcond`` (default the ``[xinren]`` default).
+
+    Returns
+    -------
+    LeastSquares
+        ``coef`` is ``W`` (97, 7) counts (per px) with ``C = [1, (S - S0)] W``; row ``1 + 2i
+        + a`` belongs to coordinate ``a`` of feature point ``i`` (the nose tip's rows are 0).
+    """
+    st = XinrenSettings() if settings is None else settings
     ds = np.asarray(s, dtype=float).reshape(len(s), -1) - np.asarray(s0).reshape(-1)
-    return _lstsq(np.c_[np.ones(len(ds)), ds], np.asarray(c, dtype=float))
+    return least_squares(np.c_[np.ones(len(ds)), ds], np.asarray(c, dtype=float),
+                         rcond=float(st.lstsq_rcond), intercept=0)
 
 
 def _partitions(c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray,
@@ -125,6 +154,7 @@ def _partitions(c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray,
     x_dev = np.zeros((m, r, 48))
     y_dev = np.zeros((m, r, 48))
     secs = np.zeros((m, r))
+    cond = np.zeros((m, r))
     parts = np.zeros((r, n_train + n_test), dtype=np.int64)
     for p in _say(progress)(range(r), total=r, desc="fk partitions"):
         perm = rng.permutation(k)[: n_train + n_test]
@@ -134,13 +164,16 @@ def _partitions(c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray,
             t0 = time.perf_counter()
             model = fit_fk_model(kind, c[tr], s[tr], s0, c0, rng=rng, settings=st)
             secs[i, p] = time.perf_counter() - t0
+            cond[i, p] = model.fit["condition"]
             dev = fk_deviations(s[te], model.predict(c[te]))
             shape_dev[i, p], pos_dev[i, p] = dev["shape"], dev["position"]
             x_dev[i, p], y_dev[i, p] = dev["x"], dev["y"]
     return {"shape_dev": shape_dev, "position_dev": pos_dev, "x_dev": x_dev, "y_dev": y_dev,
-            "fit_seconds": secs, "partitions": parts, "kinds": np.array(kinds)}
+            "fit_seconds": secs, "condition": cond, "partitions": parts,
+            "kinds": np.array(kinds)}
 
 
+@stage_threads()
 def fit_fk(*, samples: XinrenSamples, settings: XinrenSettings, rng: np.random.Generator,
            progress: Progress | None = None) -> FKStudy:
     """The FK study: every model of :data:`FK_KINDS` on random train/test partitions (Tables
@@ -175,7 +208,9 @@ def fit_fk(*, samples: XinrenSamples, settings: XinrenSettings, rng: np.random.G
         t1 = time.perf_counter()
         models[kind] = fit_fk_model(kind, c, s, s0, c0, rng=rng, settings=settings)
         fit_secs[kind] = time.perf_counter() - t1
-    fks = FKModelSet(models, fit_jaeckel(c, s, s0), samples.simulator)
+    jaeckel = fit_jaeckel(c, s, s0, settings=settings)
+    conditioning = {**{k: m.fit for k, m in models.items()}, "jaeckel": jaeckel.record()}
+    fks = FKModelSet(models, jaeckel.coef, samples.simulator, conditioning=conditioning)
     return FKStudy(models=fks, evaluation=evaluation, **tables, final_fit_seconds=fit_secs,
                    settings=settings, inputs=() if samples.path is None else (samples.path,),
                    seconds=time.perf_counter() - t0)
@@ -187,10 +222,13 @@ def fk_tables(res: dict[str, np.ndarray]) -> dict[str, list[dict]]:
     shape, pos = res["shape_dev"], res["position_dev"]
     table2 = []
     for i, kind in enumerate(kinds):
-        table2.append({"model": FK_LABELS[kind], "kind": kind,
-                       "shape_mean": float(shape[i].mean()), "shape_std": float(shape[i].std()),
-                       "position_mean": float(pos[i].mean()), "position_std": float(pos[i].std()),
-                       "fit_seconds": float(res["fit_seconds"][i].mean())})
+        row = {"model": FK_LABELS[kind], "kind": kind,
+               "shape_mean": float(shape[i].mean()), "shape_std": float(shape[i].std()),
+               "position_mean": float(pos[i].mean()), "position_std": float(pos[i].std()),
+               "fit_seconds": float(res["fit_seconds"][i].mean())}
+        if "condition" in res:  # the largest over the partitions: the worst-posed fit
+            row["condition"] = float(res["condition"][i].max())
+        table2.append(row)
     e = kinds.index("energy")
     others = [i for i in range(len(kinds)) if i != e]
     table3 = []
@@ -258,6 +296,13 @@ def _jaeckel(fks: FKModelSet, targets48: np.ndarray) -> np.ndarray:
     return np.clip(np.c_[np.ones(len(ds)), ds] @ fks.jaeckel, 0, 255)
 
 
+def _fit_condition(models: FKModelSet, method: str) -> dict[str, float]:
+    """``{"fit_condition": ...}``: the condition number of the fit ``method`` rests on (empty
+    for models from a file written before issue 12)."""
+    rec = models.conditioning.get(METHOD_FITS[method])
+    return {"fit_condition": float(rec["condition"])} if rec else {}
+
+
 def run_method(method: str, fks: FKModelSet, targets48: np.ndarray, settings: XinrenSettings,
                rng: np.random.Generator) -> np.ndarray:
     """Servo sequence (T, 7) for one performer series (T, 48, 2) by one of :data:`METHODS`.
@@ -295,6 +340,7 @@ def _t1_solve(method: str, fks: FKModelSet, targets: np.ndarray, phis: np.ndarra
                      for i in range(len(targets))])
 
 
+@stage_threads()
 def evaluate_imitation(*, models: FKModelSet, settings: XinrenSettings,
                        rng: np.random.Generator, performer: PerformerSeries | None = None,
                        progress: Progress | None = None) -> ImitationStudy:
@@ -430,7 +476,8 @@ def evaluate_imitation(*, models: FKModelSet, settings: XinrenSettings,
                "space_similarity": float(method_ind[i, :, 0].mean()),
                "time_similarity": float(method_ind[i, :, 1].mean()),
                "movement_smoothness": float(method_ind[i, :, 2].mean()),
-               "frames_per_s": n_frames / max(method_secs[i], 1e-9)}
+               "frames_per_s": n_frames / max(method_secs[i], 1e-9),
+               **_fit_condition(models, mm)}
               for i, mm in enumerate(METHODS)]
     lengths = np.array([len(t) for t in targets])
     arrays = {
@@ -447,4 +494,5 @@ def evaluate_imitation(*, models: FKModelSet, settings: XinrenSettings,
     sources = (models.path, None if performer is None else performer.path)
     inputs = tuple(p for p in sources if p is not None)
     return ImitationStudy(arrays=arrays, table5=table5, solver_rows=solver_rows, settings=st,
-                          inputs=inputs, seconds=time.perf_counter() - t_start)
+                          inputs=inputs, seconds=time.perf_counter() - t_start,
+                          conditioning=models.conditioning)

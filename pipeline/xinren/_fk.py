@@ -6,7 +6,8 @@ The proposed model is the seed's energy model (Sec. IV):
 * potential energy of the points ``E^x_i = sgn(x_i - x_i0)(x_i - x_i0)^2`` and the same for ``y``,
 * ``E^S = A E^C`` (Eq. 3), fitted by multiple linear regression ``A = Y^T X (X^T X)^{-1}``
   (Eq. 5-7) — solved here with :func:`scipy.linalg.lstsq` (an SVD-based least-squares solve of
-  ``X A^T = Y``, the same minimiser without forming the inverse),
+  ``X A^T = Y``, the same minimiser without forming the inverse; :func:`~._regress.least_squares`
+  drops constant inputs, cuts collinear directions and reports the condition number),
 * the decoupled FK ``S = S0 + sgn(alpha_l E^C) sqrt(|alpha_l E^C|)`` (Eq. 8).
 
 Internally ``E^C`` uses ``(c - c0)/255`` so that ``X`` is well scaled; :attr:`FKModel.A_paper`
@@ -19,19 +20,27 @@ Comparators (Table II): a first-order linear model ``S = S0 + b + W (C - C0)``; 
 network as in [33] (one tanh hidden layer, trained on the shape's principal components with the
 back-propagated gradient by L-BFGS); and a cubic polynomial model (all monomials of ``(C-C0)/255``
 up to total degree 3, 120 terms). Every model gives its analytic Jacobian ``dS/dC``.
+
+Conditioning (issue 12). Each fitted model says how well its fit was posed in :attr:`FKModel.fit`:
+for the three linear regressions the :meth:`~._regress.LeastSquares.record` of
+:func:`~._regress.least_squares` (condition number, rank, dropped inputs); for the BP network,
+which is ridge-regularised by its weight decay ``bp_l2``, the condition number of its output
+layer's regularised least-squares problem at the fitted hidden layer
+(:func:`~._regress.ridge_condition`).
 """
 
 from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-import scipy.linalg
 from scipy.optimize import minimize
 
 from ..errors import ArtefactError, ConfigError, InputError
 from ._layout import N_POINTS
+from ._regress import least_squares, ridge_condition
 from ._settings import XinrenSettings
 
 __all__ = ["FKModel", "FK_KINDS", "fit_fk_model", "energy_features", "check_samples"]
@@ -120,12 +129,18 @@ class FKModel:
     params : dict of str to ndarray
         ``energy``: ``A`` (96, 7) in scaled units; ``linear``/``cubic``: ``W`` (F, 96);
         ``bp``: ``W1, b1, W2, b2, mean, comps, scale``.
+    fit : dict
+        How well the fit was posed (module docstring): ``condition``, ``design_condition`` and,
+        for the regressions, ``rank``, ``inputs``, ``dropped``, ``rcond``; for ``bp``,
+        ``inputs`` and ``l2``. Empty for a model read from a file (the study keeps it,
+        :attr:`~._study.FKModelSet.conditioning`).
     """
 
     kind: str
     s0: np.ndarray
     c0: np.ndarray
     params: dict[str, np.ndarray] = field(default_factory=dict)
+    fit: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.kind not in FK_KINDS:
@@ -243,12 +258,8 @@ class FKModel:
 # ------------------------------------------------------------------------------------- fitting
 
 
-def _lstsq(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return scipy.linalg.lstsq(x, y, lapack_driver="gelsd", check_finite=False)[0]
-
-
 def _fit_bp(x: np.ndarray, ds: np.ndarray, rng: np.random.Generator, hidden: int, n_comp: int,
-            max_iter: int, l2: float) -> dict[str, np.ndarray]:
+            max_iter: int, l2: float) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     mean = ds.mean(axis=0)
     _, sv, vt = np.linalg.svd(ds - mean, full_matrices=False)
     comps = vt[:n_comp]
@@ -281,8 +292,12 @@ def _fit_bp(x: np.ndarray, ds: np.ndarray, rng: np.random.Generator, hidden: int
     res = minimize(loss, theta0, jac=True, method="L-BFGS-B",
                    options={"maxiter": int(max_iter), "gtol": 1e-10, "ftol": 1e-14})
     w1, b1, w2, b2 = unpack(res.x)
+    # the output layer is a ridge regression of the targets on [h, 1] (b2 unpenalised)
+    h = np.tanh(x @ w1 + b1)
+    cond, design = ridge_condition(np.c_[h, np.ones(n)], np.r_[np.full(hidden, l2), 0.0])
+    fit = {"condition": cond, "design_condition": design, "inputs": hidden + 1, "l2": float(l2)}
     return {"W1": w1, "b1": b1, "W2": w2 * scale, "b2": b2 * scale, "mean": mean,
-            "comps": comps}
+            "comps": comps}, fit
 
 
 def fit_fk_model(kind: str, c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np.ndarray, *,
@@ -302,35 +317,41 @@ def fit_fk_model(kind: str, c: np.ndarray, s: np.ndarray, s0: np.ndarray, c0: np
     rng : numpy.random.Generator, optional
         Initial weights of the BP network (required for ``"bp"``).
     settings : XinrenSettings, optional
-        The BP network's ``bp_hidden``, ``bp_components``, ``bp_max_iter``, ``bp_l2`` (default
-        the ``[xinren]`` defaults); the other models have no options.
+        The BP network's ``bp_hidden``, ``bp_components``, ``bp_max_iter``, ``bp_l2``, the
+        regressions' ``lstsq_rcond`` (default the ``[xinren]`` defaults).
 
     Returns
     -------
     FKModel
+        With :attr:`FKModel.fit`, the fit's condition number.
     """
     c, s = check_samples(c, s)
     s0 = np.asarray(s0, dtype=float)
     c0 = np.asarray(c0, dtype=float)
     if c.shape[0] < 130:
         raise InputError(f"FK fit needs at least 130 samples, got {c.shape[0]}")
+    if kind not in FK_KINDS:
+        raise ConfigError(f"unknown FK model kind {kind!r} (known: {', '.join(FK_KINDS)})")
+    st = XinrenSettings() if settings is None else settings
+    rcond = float(st.lstsq_rcond)
     x = (c - c0) / _SCALE
     ds = s.reshape(len(s), -1) - s0.reshape(-1)
     if kind == "energy":
-        # Eq. (5)-(7): X A^T = Y in the least-squares sense, all 96 columns at once
+        # Eq. (5)-(7): X A^T = Y in the least-squares sense, all 96 columns at once (no
+        # intercept in Eq. 3: a servo that never moved is a constant input, dropped)
         xe = x * np.abs(x)
         ye = ds * np.abs(ds)
-        params = {"A": _lstsq(xe, ye).T}
+        ls = least_squares(xe, ye, rcond=rcond)
+        params, fit = {"A": ls.coef.T}, ls.record()
     elif kind == "linear":
-        params = {"W": _lstsq(np.c_[np.ones(len(x)), x], ds)}
+        ls = least_squares(np.c_[np.ones(len(x)), x], ds, rcond=rcond, intercept=0)
+        params, fit = {"W": ls.coef}, ls.record()
     elif kind == "cubic":
-        params = {"W": _lstsq(_monomials(x), ds)}
-    elif kind == "bp":
+        ls = least_squares(_monomials(x), ds, rcond=rcond, intercept=0)  # monomial 0 is 1
+        params, fit = {"W": ls.coef}, ls.record()
+    else:
         if rng is None:
             raise ConfigError("the BP model needs a random generator for its initial weights")
-        st = XinrenSettings() if settings is None else settings
-        params = _fit_bp(x, ds, rng, int(st.bp_hidden), int(st.bp_components),
-                         int(st.bp_max_iter), float(st.bp_l2))
-    else:
-        raise ConfigError(f"unknown FK model kind {kind!r} (known: {', '.join(FK_KINDS)})")
-    return FKModel(kind, s0, c0, params)
+        params, fit = _fit_bp(x, ds, rng, int(st.bp_hidden), int(st.bp_components),
+                              int(st.bp_max_iter), float(st.bp_l2))
+    return FKModel(kind, s0, c0, params, fit)

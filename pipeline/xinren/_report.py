@@ -17,6 +17,10 @@ if TYPE_CHECKING:
 __all__ = ["write_table", "fk_report", "imitation_report", "PAPER", "FK_FIGURE",
            "IMITATION_FIGURE"]
 
+#: short names of the fits in the conditioning notes
+FK_NAMES = {"energy": "energy", "linear": "linear", "bp": "BP", "cubic": "cubic",
+            "jaeckel": "Jaeckel map"}
+
 #: each report's last file: with it present, the whole report was written
 FK_FIGURE = "fig4_point_deviation.png"
 IMITATION_FIGURE = "fig8_methods.png"
@@ -44,6 +48,34 @@ def _fmt(v) -> str:
             return ""
         return f"{v:.4g}" if abs(v) < 1e-3 and v != 0 else f"{v:.3f}"
     return str(v)
+
+
+def _cond(v) -> str:
+    """A condition number: 3 significant digits (``inf`` for a singular design)."""
+    if v is None or v == "":
+        return ""
+    v = float(v)
+    return "inf" if np.isinf(v) else f"{v:.3g}"
+
+
+def conditioning_note(conditioning: dict, keys: list[tuple[str, str]]) -> str:
+    """One clause per fit: its condition number, and what was dropped or cut to reach it."""
+    out = []
+    for key, label in keys:
+        r = conditioning.get(key)
+        if not r:
+            continue
+        s = f"{label} {_cond(r['condition'])}"
+        if "l2" in r:  # the BP network: ridge-regularised output layer
+            s += f" (weight decay {r['l2']:g}; {_cond(r['design_condition'])} without)"
+        else:
+            cut = r["inputs"] - len(r["dropped"]) - r["rank"]
+            if r["dropped"] or cut:
+                s += (f" (design as given {_cond(r['design_condition'])}: "
+                      f"{len(r['dropped'])} constant input(s) dropped, {cut} collinear "
+                      f"direction(s) cut below {r['rcond']:g} of the largest singular value)")
+        out.append(s)
+    return "; ".join(out) + "." if out else ""
 
 
 def write_table(rows: list[dict], columns: list[tuple[str, str]], stem: Path, title: str,
@@ -115,13 +147,21 @@ def fk_report(study: "FKStudy", folder: Path) -> list[Path]:
     v = fk_verdicts(study)
     ev = study.evaluation
     st = study.settings
+    rows2 = [{**r, "cond": _cond(r.get("condition"))} for r in study.table2]
+    final = conditioning_note(study.models.conditioning,
+                              [(k, FK_NAMES[k]) for k in ("energy", "linear", "bp", "cubic")])
+    note2 = (f"Paper: {PAPER['table2']}.\n\nCondition number: of each fit's least-squares system "
+             "(the BP network's ridge-regularised output layer), the largest over the partitions "
+             "(pipeline/xinren/_regress.py)." + (f" Final fits on all samples: {final}" if final
+                                                 else ""))
     paths = write_table(
-        study.table2, [("model", "Model"), ("shape_mean", "Shape deviation mean (px)"),
-                        ("shape_std", "std"), ("position_mean", "Position deviation mean (px)"),
-                        ("position_std", "std"), ("fit_seconds", "Fit time (s)")],
+        rows2, [("model", "Model"), ("shape_mean", "Shape deviation mean (px)"),
+                ("shape_std", "std"), ("position_mean", "Position deviation mean (px)"),
+                ("position_std", "std"), ("cond", "Condition number"),
+                ("fit_seconds", "Fit time (s)")],
         folder / "table2", f"Table II — forward kinematics models ({st.partitions} random "
                            f"{st.n_train:,}/{st.n_test} partitions)",
-        v["table2"], note=f"Paper: {PAPER['table2']}.")
+        v["table2"], note=note2)
     rows3 = []
     for r in study.table3:
         pp = PAPER["table3"].get((r["kind"], r["deviation"]), ("", "", ""))
@@ -209,14 +249,21 @@ def imitation_report(study: "ImitationStudy", folder: Path) -> list[Path]:
     rows5 = []
     for r in study.table5:
         pp = PAPER["table5"][r["key"]]
-        rows5.append({**r, "paper": f"{pp[0]} / {pp[1]} / {pp[2]}"})
+        rows5.append({**r, "paper": f"{pp[0]} / {pp[1]} / {pp[2]}",
+                      "cond": _cond(r.get("fit_condition"))})
+    cond = study.conditioning
+    note5 = ("Fit condition number: of the Jaeckel map's least-squares fit, or of the FK model "
+             "the method's IK inverts (Trovato: cubic, Habib: BP, ours: energy). "
+             + conditioning_note(cond, [("jaeckel", "Jaeckel map C = C0 + b + W (S - S0):")])
+             if cond else "")
     paths = write_table(
         rows5, [("method", "Method"), ("space_similarity", "Space-similarity G^S"),
                 ("time_similarity", "Time-similarity G^T"),
                 ("movement_smoothness", "Movement smoothness G^D"),
-                ("paper", "Paper G^S / G^T / G^D"), ("frames_per_s", "Frames/s")],
+                ("paper", "Paper G^S / G^T / G^D"), ("cond", "Fit condition number"),
+                ("frames_per_s", "Frames/s")],
         folder / "table5", "Table V — sequential indicators on the performer series",
-        v["table5"])
+        v["table5"], note=note5)
     paths += write_table(
         study.solver_rows, [("solver", "IK solver (energy FK, g from config)"),
                             ("moments", "T1 moments"), ("rmse_c_mean_pct", "Mean RMSE_C (%)"),

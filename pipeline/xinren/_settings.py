@@ -116,6 +116,12 @@ class XinrenSettings(Settings):
     bp_hidden, bp_components, bp_max_iter, bp_l2 : int, int, int, float
         BP comparator [33]: tanh hidden units (>= 1), principal components of the shape it is
         trained on (1..96), L-BFGS iterations (>= 1), weight decay (>= 0).
+    lstsq_rcond : float
+        Every least-squares fit of the FK study and the Jaeckel comparator (energy, linear, cubic
+        FK; Jaeckel's inverse map) treats singular values of its design below this fraction of
+        the largest as zero, after dropping constant inputs (:mod:`._regress`); in (0, 1).
+        1e-6 cuts the aligned shapes' exactly collinear direction (1e-7) and nothing the data
+        determine (the next is 1e-2).
     g : float
         Eq. (14): weight of instantaneous similarity against smoothness, in [0, 1].
     poly_degree, window : int
@@ -174,6 +180,7 @@ class XinrenSettings(Settings):
     bp_components: int = 16
     bp_max_iter: int = 300
     bp_l2: float = 1e-5
+    lstsq_rcond: float = 1e-6
     g: float = 0.6
     poly_degree: int = 1
     window: int = 10
@@ -219,6 +226,7 @@ class XinrenSettings(Settings):
         self.check_number("bp_components", 1, _N_COORDS, integer=True)
         count("bp_max_iter", 1)
         self.check_number("bp_l2", 0.0)
+        self.check_number("lstsq_rcond", 0.0, 1.0, lo_open=True, hi_open=True)
         # IK (Eq. 10-18)
         if not _is_number(self.g) or not 0.0 <= self.g <= 1.0:
             raise ConfigError(f"[xinren] g must lie in [0, 1] (--g), got {self.g!r}")

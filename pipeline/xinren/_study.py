@@ -205,12 +205,18 @@ class FKModelSet:
         The simulator the samples were collected on (imitation plays the servos on it).
     path : Path or None
         The file they were read from.
+    conditioning : dict of str to dict
+        How well each final fit was posed, by kind and ``"jaeckel"``: ``condition`` (the
+        condition number of the system solved), ``design_condition`` and the rest of
+        :attr:`FKModel.fit` (the ``conditioning`` attribute of ``xinren_fk.h5``; empty for files
+        written before issue 12).
     """
 
     models: dict[str, FKModel]
     jaeckel: np.ndarray
     simulator: SimulatorSettings | None = None
     path: Path | None = None
+    conditioning: dict[str, dict] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         # held as the artefact gives them back (C-ordered float64): a fitted matrix may be a
@@ -220,7 +226,8 @@ class FKModelSet:
             return np.ascontiguousarray(a, dtype=float)
 
         self.models = {k: FKModel(m.kind, stored(m.s0), stored(m.c0),
-                                  {n: stored(v) for n, v in m.params.items()})
+                                  {n: stored(v) for n, v in m.params.items()},
+                                  dict(m.fit or self.conditioning.get(k, {})))
                        for k, m in self.models.items()}
         self.jaeckel = stored(self.jaeckel)
 
@@ -248,7 +255,11 @@ class FKModelSet:
         if "jaeckel/W" not in art:
             raise ArtefactError(f"{p}: has no Jaeckel inverse map 'jaeckel/W'")
         jaeckel = _finite(np.asarray(art["jaeckel/W"], dtype=float), "jaeckel/W", p)
-        return cls(models, jaeckel, _stored_simulator(art.attrs.get("simulator"), p), p)
+        conditioning = art.attrs.get("conditioning") or {}
+        if not isinstance(conditioning, dict):
+            raise ArtefactError(f"{p}: attribute 'conditioning' is not a table")
+        return cls(models, jaeckel, _stored_simulator(art.attrs.get("simulator"), p), p,
+                   conditioning=conditioning)
 
 
 def load_fk(path: str | Path, kind: str = "energy") -> FKModel:
@@ -305,7 +316,9 @@ class FKStudy:
         Every kind of :data:`FK_KINDS` fitted on all samples, the Jaeckel map, the simulator.
     evaluation : dict of str to ndarray
         ``kinds`` (4,), ``shape_dev`` (4, R, q), ``position_dev`` (4, R, 48), ``x_dev`` and
-        ``y_dev`` (4, R, 48) px, ``fit_seconds`` (4, R), ``partitions`` (R, n_train + n_test).
+        ``y_dev`` (4, R, 48) px, ``fit_seconds`` (4, R), ``condition`` (4, R) (each
+        partition fit's condition number, :attr:`FKModel.fit`), ``partitions``
+        (R, n_train + n_test).
     table2, table3, table4 : list of dict
         The rows of Tables II (deviations), III (paired t-tests), IV (per region).
     final_fit_seconds : dict of str to float
@@ -359,7 +372,8 @@ class FKStudy:
             path, _FK, self.arrays(),
             attrs={"simulator": sim.record() if sim is not None else {},
                    "table2": self.table2, "table3": self.table3, "table4": self.table4,
-                   "final_fit_seconds": self.final_fit_seconds},
+                   "final_fit_seconds": self.final_fit_seconds,
+                   "conditioning": self.models.conditioning},
             units={"models/energy/A_paper": "px^2 per count^2",
                    "evaluation/shape_dev": "px", "evaluation/position_dev": "px",
                    "evaluation/x_dev": "px", "evaluation/y_dev": "px",
@@ -437,10 +451,13 @@ class ImitationStudy:
         ``methods`` (4,), ``animator_categories`` (6 x animator_per_category,).
     table5 : list of dict
         Table V rows: ``method``, ``key``, ``space_similarity``, ``time_similarity``,
-        ``movement_smoothness`` (percent), ``frames_per_s``.
+        ``movement_smoothness`` (percent), ``frames_per_s`` and ``fit_condition`` (the condition
+        number of the fit the method rests on, :data:`~._evaluate.METHOD_FITS`).
     solver_rows : list of dict
         The penalty and L-BFGS-B solvers on the same T1 moments.
     settings : XinrenSettings
+    conditioning : dict of str to dict
+        The FK models' and the Jaeckel map's conditioning (:attr:`FKModelSet.conditioning`).
     inputs : tuple of Path
         The FK file and the performer's features file, when read from files.
     seconds : float
@@ -458,6 +475,7 @@ class ImitationStudy:
     seconds: float = 0.0
     path: Path | None = None
     report: list[Path] = field(default_factory=list)
+    conditioning: dict[str, dict] = field(default_factory=dict)
 
     @staticmethod
     def is_current(path: str | Path, settings: XinrenSettings, inputs: Sequence[str | Path],
@@ -473,7 +491,8 @@ class ImitationStudy:
         self.path = write_artefact(
             path, _IMITATION, self.arrays,
             attrs={"table5": self.table5, "solver_rows": self.solver_rows,
-                   "g": float(self.settings.g), "solver": self.settings.solver},
+                   "g": float(self.settings.g), "solver": self.settings.solver,
+                   "conditioning": self.conditioning},
             units={"performer_targets": "px", "t1_targets": "px",
                    "t1_servo_true": "counts", "performer_servos_proposed": "counts",
                    "t1_rmse_c_sweep": "fraction of 255",
