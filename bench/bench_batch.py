@@ -5,16 +5,22 @@ The batch: 8 copies (symbolic links, the video used in place) of ``../shared/vid
 (``<out>/synthetic_video.mp4``, made in a scratch folder if absent), reacted to by
 :func:`emoreact.pipeline.react.react_batch` exactly as ``emoreact react VIDEO...`` does (the models
 it finds under ``--out``, annotated videos written unless ``--no-video``) into a scratch output
-folder, three ways:
+folder, four ways:
 
 * ``jobs1`` — ``--jobs 1``: one after the other in this process;
 * ``jobs2`` — ``--jobs 2``: a ``ProcessPoolExecutor`` of 2 spawned workers;
 * ``dask2`` — ``--scheduler``: a Dask ``LocalCluster`` of 2 worker processes, 1 thread each,
-  started before the clock starts (``--scheduler`` points at a cluster that is already up).
+  started before the clock starts (``--scheduler`` points at a cluster that is already up), with
+  Dask's defaults (what ``dask worker`` gives);
+* ``dask2_noprofile`` — the same with the workers' statistical profiler off
+  (``distributed.worker.profile.enabled = False``, i.e. workers started with
+  ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``): it samples the running task's stack
+  every 10 ms, which costs a Python-heavy task like a reaction several per cent.
 
 Each time is the whole call: probing, worker start and model loading, reacting, writing. Read
 ``ratio_jobs2_vs_jobs1`` (throughput with 2 workers over 1; this machine has 2 cores, so 2 is the
-ceiling) and ``ratio_dask_vs_pool`` (Dask over the process pool, 1 = as fast). The three runs'
+ceiling) and ``ratio_dask_vs_pool`` / ``ratio_dask_noprofile_vs_pool`` (Dask over the process pool, 1 = as
+fast). The three runs'
 ``reaction.h5`` are compared (:func:`artefact_differences`): ``identical_outputs``. The machine's
 load average is recorded around every run, and the CPU time the run used (``cores_used`` = CPU
 seconds / wall seconds): on a machine shared with other work, 2 workers get fewer than 2 cores and
@@ -100,6 +106,7 @@ def main() -> None:
     if not real.is_file():
         print(json.dumps({"bench": "batch", "skipped": f"{real} not present"}))
         return
+    import dask
     from dask.distributed import LocalCluster
 
     from emoreact.pipeline.artefacts import artefact_differences
@@ -116,17 +123,21 @@ def main() -> None:
         videos = make_batch(scratch / "videos", real, synthetic, args.copies)
         files = ModelFiles.resolve(out=out)
         settings = ReactSettings(annotate=not args.no_video)
-        runs: dict[str, list[dict]] = {"jobs1": [], "jobs2": [], "dask2": []}
+        runs: dict[str, list[dict]] = {"jobs1": [], "jobs2": [], "dask2": [],
+                                       "dask2_noprofile": []}
         cluster_start = []
         ways = list(runs)
         for rep in range(max(1, args.repeat)):
-            for way in ways[rep % 3:] + ways[:rep % 3]:  # rotate the order between repeats
+            for way in ways[rep % 4:] + ways[:rep % 4]:  # rotate the order between repeats
                 dest = scratch / f"{way}_{rep}"
                 cpu0 = _cpu_seconds()
-                if way == "dask2":
+                if way.startswith("dask2"):
                     t0 = time.perf_counter()
-                    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                      dashboard_address=None) as cluster:
+                    # the nannies hand the workers this config
+                    with dask.config.set({"distributed.worker.profile.enabled":
+                                          way == "dask2"}), \
+                            LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                         dashboard_address=None) as cluster:
                         cluster_start.append(round(time.perf_counter() - t0, 2))
                         runs[way].append(timed_run(videos, files, settings, dest,
                                                    scheduler=cluster.scheduler_address))
@@ -139,7 +150,7 @@ def main() -> None:
                 run["cpu_seconds"] = round(_cpu_seconds() - cpu0, 1)
                 run["cores_used"] = round(run["cpu_seconds"] / run["seconds"], 2)
         diffs = {}
-        for way in ("jobs2", "dask2"):
+        for way in ("jobs2", "dask2", "dask2_noprofile"):
             for d in sorted((scratch / "jobs1_0" / "react").iterdir()):
                 if (d / "reaction.h5").is_file():
                     diff = artefact_differences(d / "reaction.h5",
@@ -166,7 +177,9 @@ def main() -> None:
                "ratio_jobs2_vs_jobs1": round(best["jobs2"]["videos_per_s"]
                                              / best["jobs1"]["videos_per_s"], 3),
                "ratio_dask_vs_pool": round(best["dask2"]["videos_per_s"]
-                                           / best["jobs2"]["videos_per_s"], 3)}
+                                           / best["jobs2"]["videos_per_s"], 3),
+               "ratio_dask_noprofile_vs_pool": round(best["dask2_noprofile"]["videos_per_s"]
+                                                     / best["jobs2"]["videos_per_s"], 3)}
         print(json.dumps(res, indent=1))
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
