@@ -47,10 +47,6 @@ class RunContext:
         cfg["run"]["out"] = str(self.out)
         return cfg
 
-    def stage_config(self, name: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """One stage's resolved section, with command-line ``overrides`` for that section."""
-        return section(self.config({name: dict(overrides or {})}), name)
-
     def settings(self, cls: type[S], **options: Any) -> S:
         """``cls``'s section resolved from the defaults, ``--config`` and ``options`` (None values
         meaning "option not given"), validated by the settings class."""

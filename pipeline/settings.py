@@ -12,7 +12,8 @@ section exactly as :func:`~.config.load_config` resolved it — the text each ar
 
 A subclass names its section in ``SECTION`` (dotted for a sub-table: ``"xinren.simulator"``),
 lists sub-tables that are sections of their own in ``SUBSECTIONS`` and checks its values in
-:meth:`Settings.validate` with :meth:`Settings.check_number` / :meth:`Settings.check_choice`.
+:meth:`Settings.validate` with :meth:`Settings.check_number`, :meth:`Settings.check_choice` and
+:meth:`Settings.check_flag`.
 """
 
 from __future__ import annotations
@@ -124,6 +125,13 @@ class Settings:
             hi_s = "" if hi is None else f" {'<' if hi_open else '<='} {hi}"
             raise ConfigError(f"{name} must be {lo_s}value{hi_s}, got {v!r}")
         return v
+
+    def check_flag(self, *keys: str) -> None:
+        """Check that each setting in ``keys`` is a boolean (TOML ``true``/``false``)."""
+        for key in keys:
+            v = getattr(self, key)
+            if not isinstance(v, bool):
+                raise ConfigError(f"{self._where(key)} must be true or false, got {v!r}")
 
     def check_choice(self, key: str, choices: Iterable[str]) -> str:
         """Check that setting ``key`` is one of ``choices``; returns it."""

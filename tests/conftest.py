@@ -21,3 +21,37 @@ def synthetic_dataset_h5(synthetic_dataset, tmp_path_factory):
 
     path = tmp_path_factory.mktemp("synthetic") / "dataset.h5"
     return write_dataset(path, synthetic_dataset, config={"prepare": {"subjects": 12}}, seed=0)
+
+
+# --- react (issues 7, 11): a tiny but real model set, made once by the stage commands ------------
+#: 8 synthetic people, a short DE run, a 5-level gesture library, a 1500-sample XIN-REN FK
+TINY_MODEL_STEPS = (
+    ("prepare", "--subjects", "8", "--per-subject", "12"),
+    ("fit-aam",),
+    ("train", "--generations", "30", "--population", "20"),
+    ("trajectory", "build", "--level-step", "1.0", "--no-plots"),
+    ("xinren", "collect", "--samples", "1500"),
+    ("xinren", "fit-fk", "--partitions", "2", "--n-train", "1000", "--n-test", "200"),
+)
+
+
+def run_stage(out, *args):
+    """``emoreact --quiet --out OUT ARGS`` in-process; an upstream stage that breaks fails the
+    test that needs it (never a skip)."""
+    from click.testing import CliRunner
+
+    from emoreact.cli.main import cli
+
+    res = CliRunner().invoke(cli, ["--quiet", "--out", str(out), *map(str, args)])
+    if res.exit_code != 0:
+        pytest.fail(f"stage {' '.join(map(str, args[:2]))} failed: {res.stderr.strip()[:200]}")
+
+
+@pytest.fixture(scope="session")
+def tiny_model_set(tmp_path_factory):
+    """Folder of the tiny model set (aam.h5, model.h5, trajectories.h5, xinren_fk.h5 and their
+    inputs); copy it before writing next to it."""
+    out = tmp_path_factory.mktemp("tiny_models")
+    for args in TINY_MODEL_STEPS:
+        run_stage(out, *args)
+    return out

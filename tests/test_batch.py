@@ -78,26 +78,17 @@ def test_colliding_stems_get_a_stable_suffix(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def batch_inputs(tmp_path_factory):
-    """Tiny models (the stage commands, small) and the videos of the module's docstring."""
+def batch_inputs(tiny_model_set, tmp_path_factory):
+    """The tiny model set (conftest.py) in a folder of this module's own, and the videos of the
+    module's docstring."""
+    from conftest import run_stage
+
     out = tmp_path_factory.mktemp("batch_models")
+    shutil.copytree(tiny_model_set, out, dirs_exist_ok=True)
     vids = out / "vids"
-    steps = [
-        ["prepare", "--subjects", "8", "--per-subject", "12"],
-        ["prepare", "video", str(vids / "sad.mp4"), "--schedule", "0:3,0.5:1.2,2:1.5",
-         "--width", "160", "--height", "120"],
-        ["prepare", "video", str(vids / "happy.mp4"), "--schedule", "0:3,0.5:4.8,2:4.5",
-         "--width", "160", "--height", "120"],
-        ["fit-aam"],
-        ["train", "--generations", "30", "--population", "20"],
-        ["trajectory", "build", "--level-step", "1.0", "--no-plots"],
-        ["xinren", "collect", "--samples", "1500"],
-        ["xinren", "fit-fk", "--partitions", "2", "--n-train", "1000", "--n-test", "200"],
-    ]
-    for args in steps:
-        code, _, err = _run(["--quiet", "--out", str(out), *args])
-        if code != 0:  # an upstream stage that breaks fails the tests that need it
-            pytest.fail(f"stage {' '.join(args[:2])} failed: {err.strip()[:200]}")
+    for name, schedule in (("sad", "0:3,0.5:1.2,2:1.5"), ("happy", "0:3,0.5:4.8,2:4.5")):
+        run_stage(out, "prepare", "video", vids / f"{name}.mp4", "--schedule", schedule,
+                  "--width", "160", "--height", "120")
     (out / "other").mkdir()
     shutil.copy(vids / "sad.mp4", out / "other" / "happy.mp4")  # same stem, other content
     (vids / "bad.mp4").write_text("not a video at all\n")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import shutil
 from pathlib import Path
 
 import cv2
@@ -329,24 +330,15 @@ MODEL_FILES = ("aam.h5", "model.h5", "trajectories.h5", "xinren_fk.h5")
 
 
 @pytest.fixture(scope="module")
-def tiny_models(tmp_path_factory):
-    """A tiny but real model set made by the stage commands: 8 synthetic people, a short DE run,
-    a 5-level gesture library, a 1500-sample XIN-REN FK — plus a 4-s synthetic video."""
+def tiny_models(tiny_model_set, tmp_path_factory):
+    """The tiny model set (conftest.py) in a folder of this module's own, plus a 4-s synthetic
+    video."""
+    from conftest import run_stage
+
     out = tmp_path_factory.mktemp("react_models")
-    steps = [
-        ["prepare", "--subjects", "8", "--per-subject", "12"],
-        ["prepare", "video", str(out / "clip.mp4"), "--schedule", "0:3,0.8:1.2,2:3,3:4.8,4:3",
-         "--width", "160", "--height", "120"],
-        ["fit-aam"],
-        ["train", "--generations", "30", "--population", "20"],
-        ["trajectory", "build", "--level-step", "1.0", "--no-plots"],
-        ["xinren", "collect", "--samples", "1500"],
-        ["xinren", "fit-fk", "--partitions", "2", "--n-train", "1000", "--n-test", "200"],
-    ]
-    for args in steps:
-        code, _, err = _run(["--quiet", "--out", str(out), *args])
-        if code != 0:  # an upstream stage that breaks fails the tests that need it
-            pytest.fail(f"stage {' '.join(args[:2])} failed: {err.strip()[:200]}")
+    shutil.copytree(tiny_model_set, out, dirs_exist_ok=True)
+    run_stage(out, "prepare", "video", out / "clip.mp4", "--schedule", "0:3,0.8:1.2,2:3,3:4.8,4:3",
+              "--width", "160", "--height", "120")
     return out
 
 

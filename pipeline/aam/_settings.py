@@ -116,8 +116,7 @@ class FitAAMSettings(Settings):
             raise ConfigError(f"[fit_aam] scales must be increasing fractions in (0, 1], got "
                               f"{list(scales) if isinstance(scales, tuple) else scales!r}")
         self.check_number("diagonal", 20)
-        if not isinstance(self.colour, bool):
-            raise ConfigError(f"[fit_aam] colour must be true or false, got {self.colour!r}")
+        self.check_flag("colour")
         if self.features not in FEATURES:
             raise ConfigError(f"[fit_aam] features: unknown {self.features!r} "
                               f"(known: {', '.join(FEATURES)})")

@@ -135,7 +135,8 @@ def _run_in_worker(task: tuple[int, int, TrainSettings, int]) -> dict:
 
 
 def _run_one(splits: FeatureSplits, task: tuple[int, int, TrainSettings, int]) -> dict:
-    """One (cell, seed) run: the cell's settings trained from ``default_rng(seed)``."""
+    """One (cell, seed) run: the cell's settings trained from ``default_rng(seed)`` (single-
+    threaded wherever it runs: :func:`train_emotion` holds :func:`~..threads.stage_threads`)."""
     cell, rep, settings, seed = task
     model = train_emotion(features=splits, settings=settings,
                           rng=np.random.default_rng(seed)).model
@@ -147,15 +148,6 @@ def _run_one(splits: FeatureSplits, task: tuple[int, int, TrainSettings, int]) -
             "seconds": model.metrics["info"]["train_seconds"],
             "steps": int(model.curve["train"].size - 1),
             "curve_train": model.curve["train"], "curve_val": model.curve["val"]}
-
-
-def _run_on_dask_worker(splits: FeatureSplits, task: tuple[int, int, TrainSettings, int]) -> dict:
-    """One run on a Dask worker, single-threaded as in the local pool (a worker started by hand
-    may have any BLAS thread count; the same thread count gives the same bits)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):
-        return _run_one(splits, task)
 
 
 def _run_on_dask(address: str, splits: FeatureSplits, tasks: list, order: list[int],
@@ -170,7 +162,7 @@ def _run_on_dask(address: str, splits: FeatureSplits, tasks: list, order: list[i
                           f"({' '.join(str(exc).split())})") from None
     with client:
         data = client.scatter(splits, broadcast=True)  # the rows go to each worker once
-        futures = {client.submit(_run_on_dask_worker, data, tasks[i], pure=False,
+        futures = {client.submit(_run_one, data, tasks[i], pure=False,
                                  priority=len(order) - rank): i for rank, i in enumerate(order)}
         for fut in wrap(as_completed(list(futures), loop=client.loop), len(tasks)):
             results[futures[fut]] = fut.result()

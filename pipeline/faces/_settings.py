@@ -170,8 +170,7 @@ class PrepareSettings(Settings):
         self.check_number("images_per_subject", 1, integer=True,
                           what=opt("per-subject", "images_per_subject"))
         self.check_number("image_size", 16, integer=True, what=opt("size", "image_size"))
-        for key in ("color", "augment_mirror", "augment_photometric", "video_color"):
-            self._check_flag(key)
+        self.check_flag("color", "augment_mirror", "augment_photometric", "video_color")
         for key in ("other_fraction", "glasses_fraction", "sunglasses_fraction",
                     "speech_fraction", "light_strength_max", "augment_expression_fraction"):
             self.check_number(key, 0.0, 1.0)
@@ -198,11 +197,6 @@ class PrepareSettings(Settings):
             if getattr(self, key) % 2:
                 raise ConfigError(f"{opt(side, key)} must be even (mp4), got {getattr(self, key)}")
         parse_schedule(self.video_schedule)
-
-    def _check_flag(self, key: str) -> None:
-        value = getattr(self, key)
-        if not isinstance(value, bool):
-            raise ConfigError(f"{self._where(key)} must be true or false, got {value!r}")
 
     def _numbers(self, key: str) -> tuple:
         values = getattr(self, key)

@@ -142,10 +142,7 @@ class TrajectorySettings(Settings):
             if not isinstance(getattr(self, key), str):
                 raise ConfigError(f"{self._where(key)} must be a path string "
                                   f"(\"\" = none), got {getattr(self, key)!r}")
-        for key in ("retime", "kalman_smoother"):
-            if not isinstance(getattr(self, key), bool):
-                raise ConfigError(f"{self._where(key)} must be true or false, "
-                                  f"got {getattr(self, key)!r}")
+        self.check_flag("retime", "kalman_smoother")
         self.check_number("armature", 0.0)
         # the level grid
         self.check_number("level_min", 1.0, 5.0)

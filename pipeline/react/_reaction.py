@@ -54,13 +54,15 @@ def _truth_beside(video: Path, n: int) -> np.ndarray | None:
     return lv[:n] if lv.shape[0] >= n else None
 
 
-def _config(settings: ReactSettings, models: ReactionModels) -> dict[str, Any]:
-    # both sections shape the result: a change in either redoes it
-    return {"react": settings.as_config(), "xinren": models.xinren.as_config()}
+def _config(settings: ReactSettings, xinren) -> dict[str, Any]:
+    """The config ``reaction.h5`` stores: both sections shape the result, so a change in either
+    redoes it (``xinren``: the FK model's fitted settings, see ModelFiles.xinren_settings)."""
+    return {"react": settings.as_config(), "xinren": xinren.as_config()}
 
 
-def _inputs(info: VideoInfo, models: ReactionModels) -> list[Path]:
-    return ([info.path] if info.kind == "video" else []) + models.files.paths
+def _inputs(info: VideoInfo, files) -> list[Path]:
+    """The files ``reaction.h5`` is made from (a folder of frames is not hashed)."""
+    return ([info.path] if info.kind == "video" else []) + files.paths
 
 
 @dataclass
@@ -129,10 +131,8 @@ class Reaction:
             files, xcfg = models.files, models.xinren
         else:
             xcfg = files.xinren_settings(xinren)
-        config = {"react": settings.as_config(), "xinren": xcfg.as_config()}
-        inputs = [info.path] + files.paths
-        return is_current(Path(folder) / ARTEFACTS["reaction"].file, ARTEFACTS["reaction"], config,
-                          inputs, seed)
+        return is_current(Path(folder) / ARTEFACTS["reaction"].file, ARTEFACTS["reaction"],
+                          _config(settings, xcfg), _inputs(info, files), seed)
 
     # -- writing ---------------------------------------------------------------------------------
     def write(self, folder: str | Path, *, progress: Progress | None = None) -> Path:
@@ -175,8 +175,8 @@ class Reaction:
         if self.truth is not None:
             attrs["truth_mae_smoothed"] = self.truth_mae
         return write_artefact(out_h5, ARTEFACTS["reaction"], arrays, attrs=attrs, units=units,
-                              config=_config(self.settings, self.models), seed=self.seed,
-                              inputs=[input_record(p) for p in _inputs(info, self.models)])
+                              config=_config(self.settings, self.models.xinren), seed=self.seed,
+                              inputs=[input_record(p) for p in _inputs(info, self.models.files)])
 
     def _write_video(self, path: Path, progress: Progress | None) -> None:
         from ..hoap3 import arm_joint_indices, head_joint_indices

@@ -99,8 +99,7 @@ class ReactSettings(Settings):
         self.check_number("crop", 0.0)
         self.check_number("max_novelty", 0.0, what="[react] max_novelty / --max-novelty (0 = off)")
         self.check_number("onset_s", 0.0, what="[react] onset_s (seconds)")
-        if not isinstance(self.annotate, bool):
-            raise ConfigError(f"[react] annotate must be true or false, got {self.annotate!r}")
+        self.check_flag("annotate")
 
     @property
     def frame_limit(self) -> int | None:
