@@ -21,14 +21,37 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .pipeline import (ArtefactError, ConfigError, EmoreactError, InputError, LimitViolation,
                        NoFaceError, __version__)
-from .pipeline.react import (Reaction, ReactionModels, ReactSettings, ModelFiles, react_video,
-                             reaction_folder)
 from .pipeline.registry import ARTEFACTS
+
+if TYPE_CHECKING:
+    from .pipeline.react import (ModelFiles, Reaction, ReactionModels, ReactSettings,
+                                 react_video, reaction_folder)
+
+#: names of :mod:`emoreact.pipeline.react` this package re-exports, imported on first use: the
+#: ``emoreact`` command imports this package before it can catch Ctrl-C or print a one-line
+#: error, and react's modules (OpenCV, h5py, the fitter, the robots) are most of its start-up
+_FROM_REACT = ("ModelFiles", "Reaction", "ReactionModels", "ReactSettings", "react_video",
+               "reaction_folder")
+
+
+def __getattr__(name: str):
+    if name in _FROM_REACT:
+        from .pipeline import react
+
+        value = getattr(react, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'emoreact' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_FROM_REACT))
 
 __all__ = [
     "__version__", "ARTEFACTS", "ArtefactError", "ConfigError", "EmoreactError", "Faces",
@@ -50,6 +73,8 @@ def load_models(*, out: str | Path = "outputs", aam: str | Path | None = None,
         ``.aam``, ``.emotion``, ``.library`` (HOAP-3 gestures), ``.robot``, ``.fk`` (XIN-REN)
         and ``.files`` (where each came from).
     """
+    from .pipeline.react import ReactionModels
+
     return ReactionModels.load(out=out, aam=aam, model=model, trajectories=trajectories, fk=fk)
 
 

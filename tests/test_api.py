@@ -71,3 +71,19 @@ def test_api_pieces_agree_with_the_reaction(clip):
         emoreact.load_models(model=clip.parent / "nope.h5")
     empty = np.zeros((60, 80), np.uint8)
     assert len(emoreact.fit_faces(empty, models)) == 0
+
+
+def test_importing_the_package_leaves_react_for_first_use():
+    """``import emoreact`` (which the ``emoreact`` command does before it can catch Ctrl-C) does
+    not import react's modules; the re-exported names still resolve, to react's own objects."""
+    import subprocess
+    import sys
+
+    code = ("import sys, emoreact, emoreact.cli.main; "
+            "print(int('emoreact.pipeline.react' in sys.modules), int('cv2' in sys.modules)); "
+            "from emoreact.pipeline.react import react_video; "
+            "print(int(emoreact.react_video is react_video), int('react_video' in dir(emoreact)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["0", "0", "1", "1"]
+    with pytest.raises(AttributeError, match="no attribute 'react_vidoe'"):
+        emoreact.react_vidoe  # noqa: B018

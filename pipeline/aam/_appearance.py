@@ -154,15 +154,23 @@ class HOGFeatures(FeatureImage):
     def __call__(self, image: np.ndarray) -> np.ndarray:
         gx, gy = _gradients(image, 0.0)
         h, w = gx.shape
-        votes = np.dstack([gx, gy]).reshape(-1, 2) @ _bin_directions(self.bins)  # (h*w, bins)
-        np.maximum(votes, 0.0, out=votes)
+        # |g| cos² = (g / sqrt|g| · u_b)²: the two gradient channels are scaled once, rather than
+        # the bins' votes (a per-pixel factor broadcast over 8 channels is numpy's slow case)
+        r = _magnitude(gx, gy)
+        r += np.float32(1e-3)
+        np.sqrt(r, out=r)
+        np.reciprocal(r, out=r)
+        g = np.empty((h, w, 2), dtype=np.float32)
+        np.multiply(gx, r, out=g[..., 0])
+        np.multiply(gy, r, out=g[..., 1])
+        votes = g.reshape(-1, 2) @ _bin_directions(self.bins)                  # (h*w, bins)
+        np.maximum(votes, np.float32(0.0), out=votes)
         np.multiply(votes, votes, out=votes)
-        votes *= (np.float32(1.0) / (_magnitude(gx, gy) + np.float32(1e-3))).reshape(-1, 1)
         k = 2 * int(np.ceil(2.0 * self.cell)) + 1                           # ±2σ kernel
         hist = cv2.GaussianBlur(votes.reshape(h, w, self.bins), (k, k), self.cell,
                                 borderType=cv2.BORDER_REPLICATE).reshape(h, w, self.bins)
         flat = hist.reshape(-1, self.bins)
-        energy = np.einsum("ij,ij->i", flat, flat).reshape(h, w)
+        energy = cv2.reduce(flat * flat, 1, cv2.REDUCE_SUM).reshape(h, w)
         # block normalisation over a (2k-1)² square around each pixel, as HOG's blocks; a
         # separable FIR filter rather than cv2.boxFilter, whose running sums are restarted per
         # thread stripe and so round differently with the machine's load (not reproducible)
@@ -170,8 +178,8 @@ class HOGFeatures(FeatureImage):
         energy = cv2.sepFilter2D(energy, -1, box, box, borderType=cv2.BORDER_REPLICATE)
         np.sqrt(energy, out=energy)
         energy += np.float32(self.eps)
-        flat *= (np.float32(1.0) / energy).reshape(-1, 1)
-        return hist
+        np.reciprocal(energy, out=energy)
+        return cv2.multiply(hist, cv2.merge([energy] * self.bins))
 
 
 @lru_cache(maxsize=8)

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 from scipy.linalg import eigh
-from scipy.spatial import Delaunay
 
 from ..errors import ConfigError, InputError
 from ._algorithms import ALGORITHMS
@@ -182,6 +181,8 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, settings: FitAAMSetting
     shape_modes = Vt[:ks].T.copy()
     shape_var = svar[:ks]
     b_s = Xs @ shape_modes
+    from scipy.spatial import Delaunay  # only a build needs it: ~0.1 s off react's start-up
+
     triangles = Delaunay(mean).simplices.astype(np.int32)
     log(f"shape model: {ks} modes ({shape_var.sum() / svar.sum():.1%} of variance), "
         f"{len(triangles)} triangles")

@@ -9,6 +9,7 @@ the state is the landmark set in that image, projected after every update onto t
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -143,12 +144,13 @@ def _plausible_step(before: np.ndarray, after: np.ndarray, max_scale: float = 1.
                     max_shift: float = 0.5) -> bool:
     """Divergence guard for one level: the fitted shape must be finite, keep its size within a
     factor ``max_scale`` and move its centroid by at most ``max_shift`` of its size."""
-    if not np.isfinite(after).all():
+    if not math.isfinite(float(after.sum())):   # a NaN or inf anywhere makes the sum one
         return False
     d0, d1 = shape_diagonal(before), shape_diagonal(after)
     if not (d0 / max_scale <= d1 <= d0 * max_scale):
         return False
-    return float(np.linalg.norm(after.mean(0) - before.mean(0))) <= max_shift * d0
+    shift = (after.sum(axis=0) - before.sum(axis=0)).tolist()
+    return math.hypot(*shift) / len(after) <= max_shift * d0
 
 
 def texture_residual(model: AAM, image: np.ndarray, landmarks: np.ndarray) -> float:

@@ -95,6 +95,12 @@ class LevelWorkspace:
         self.s0m = self.s0.mean(0)
         self.s0c = self.s0 - self.s0m
         self.s0n = float((self.s0c ** 2).sum())
+        # align's (a, b) = S s (one product): the centred frame shape and its 90° rotation, over
+        # |s0c|²; they sum to zero over the points, so s need not be centred first
+        self._ab = np.stack([self.s0c.ravel(),
+                             np.column_stack([-self.s0c[:, 1], self.s0c[:, 0]]).ravel()]) / self.s0n
+        self._to_b = self.Ps / self.sigma           # frame-pixel offset from s0 -> b_s
+        self._from_b = self.Ps * self.sigma         # and back
 
     @property
     def has_gradients(self) -> bool:
@@ -110,12 +116,9 @@ class LevelWorkspace:
     def align(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Similarity ``(A, t)`` taking the frame mean ``s0`` onto ``s``:
         ``s ≈ s0 A^T + t`` with ``A = [[a, -b], [b, a]]`` (closed-form least squares)."""
-        mu = s.sum(axis=0) * (1.0 / s.shape[0])
-        d = s - mu
-        a = float((self.s0c * d).sum()) / self.s0n
-        b = float((self.s0c[:, 0] * d[:, 1] - self.s0c[:, 1] * d[:, 0]).sum()) / self.s0n
+        a, b = (self._ab @ s.reshape(-1)).tolist()
         A = np.array([[a, -b], [b, a]])
-        t = mu - A @ self.s0m
+        t = s.sum(axis=0) * (1.0 / s.shape[0]) - A @ self.s0m
         return A, t
 
     def project(self, s: np.ndarray, clip: float
@@ -123,12 +126,11 @@ class LevelWorkspace:
         """Closest model shape: similarity × (s0 + σ P_s b_s) with ``|b_s|`` clipped to ``clip``
         standard deviations (Equ. 1 in the frame). Returns ``(shape, b_s, A, t)``."""
         A, t = self.align(s)
-        Ai = inv2(A)
-        frame_s = (s - t) @ Ai.T
-        b = ((frame_s - self.s0).ravel() @ self.Ps) / self.sigma
+        frame_s = (s - t) @ inv2(A).T
+        b = (frame_s - self.s0).reshape(-1) @ self._to_b
         lim = clip * self.lim
-        b = np.clip(b, -lim, lim)
-        frame_s = self.s0 + (self.Ps @ (b * self.sigma)).reshape(self.P, 2)
+        np.clip(b, -lim, lim, out=b)
+        frame_s = self.s0 + (self._from_b @ b).reshape(self.P, 2)
         return frame_s @ A.T + t, b, A, t
 
     def sample(self, img: np.ndarray, s: np.ndarray, weights: np.ndarray | None = None

@@ -27,8 +27,6 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from scipy import stats
-from scipy.optimize import differential_evolution
 
 from ..errors import ConfigError
 from ..threads import stage_threads
@@ -224,6 +222,8 @@ def fit_fk(*, samples: XinrenSamples, settings: XinrenSettings, rng: np.random.G
 
 def fk_tables(res: dict[str, np.ndarray]) -> dict[str, list[dict]]:
     """Rows of Tables II, III, IV from the partition study's arrays (:attr:`FKStudy.evaluation`)."""
+    from scipy import stats  # here, not at import: scipy.stats is ~0.3 s of react's start-up
+
     kinds = list(res["kinds"])
     shape, pos = res["shape_dev"], res["position_dev"]
     table2 = []
@@ -291,6 +291,8 @@ def _habib_frame(fk: FKModel, target: np.ndarray, x0: np.ndarray, rng: np.random
     pop = int(st.habib_popsize) * 7
     init = np.clip(x0 + rng.normal(0, 25.0, (pop, 7)), 0, 255)
     init[0] = np.clip(x0, 0, 255)
+    from scipy.optimize import differential_evolution  # not at import: react's start-up
+
     res = differential_evolution(cost, [(0.0, 255.0)] * 7, init=init, vectorized=True,
                                  maxiter=int(st.habib_generations), polish=False,
                                  rng=rng, tol=1e-8, updating="deferred")

@@ -36,14 +36,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..errors import ArtefactError, ConfigError, InputError
 from ._layout import N_POINTS
 from ._regress import least_squares, ridge_condition
 from ._settings import XinrenSettings
 
-__all__ = ["FKModel", "FK_KINDS", "fit_fk_model", "energy_features", "check_samples"]
+__all__ = ["FKModel", "FKEvaluator", "FK_KINDS", "fit_fk_model", "energy_features",
+           "check_samples"]
 
 FK_KINDS = ("energy", "linear", "bp", "cubic")
 _ETA = 1e-8
@@ -75,6 +75,26 @@ def _signed_sqrt(z: np.ndarray, eta: float = _ETA) -> tuple[np.ndarray, np.ndarr
     a = np.abs(z) + eta
     r = np.sqrt(a)
     return z / r, (0.5 * np.abs(z) + _ETA) / (a * r)
+
+
+def _energy_value(a: np.ndarray, c0: np.ndarray, s0f: np.ndarray, c: np.ndarray,
+                  eta: float) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    # Eq. (8) for one servo vector, keeping what the Jacobian needs; the operations are those of
+    # _signed_sqrt in the same order, so both give the same bits
+    x1 = (c - c0) / _SCALE
+    ax = np.abs(x1)
+    z = a @ (x1 * ax)
+    az = np.abs(z)
+    aa = az + eta
+    r = np.sqrt(aa)
+    return s0f + z / r, (ax, az, aa, r)
+
+
+def _energy_jacobian(a: np.ndarray, aux: tuple[np.ndarray, ...]) -> np.ndarray:
+    # the seed's dPsi_l/dc_j below Eq. (17) from _energy_value's intermediates, (96, 7)
+    ax, az, aa, r = aux
+    dz = (0.5 * az + _ETA) / (aa * r)
+    return (dz[:, None] * a) * ((2.0 / _SCALE) * ax)
 
 
 def _cubic_exponents(m: int = 7, degree: int = 3) -> np.ndarray:
@@ -201,11 +221,10 @@ class FKModel:
         c = np.asarray(c, dtype=float)
         single = c.ndim == 1
         p = self.params
-        if single and self.kind == "energy":  # the IK's hot path: one vector, no broadcasting
-            x1 = (c - self.c0) / _SCALE
+        if single and self.kind == "energy":  # one vector, no broadcasting
             a = p["A"]
-            val, dz = _signed_sqrt(a @ (x1 * np.abs(x1)), _ETA if eta is None else eta)
-            return self._s0f + val, (dz[:, None] * a) * ((2.0 / _SCALE) * np.abs(x1))
+            val, aux = _energy_value(a, self.c0, self._s0f, c, _ETA if eta is None else eta)
+            return val, _energy_jacobian(a, aux)
         x = (np.atleast_2d(c) - self.c0) / _SCALE
         if self.kind == "energy":
             z = (x * np.abs(x)) @ p["A"].T  # (N, 96)
@@ -230,6 +249,16 @@ class FKModel:
             return val[0], np.asarray(jac[0])
         return val, np.asarray(jac)
 
+    def ik_evaluator(self, eta: float | None = None) -> "FKEvaluator":
+        """An :class:`FKEvaluator` of this model for one servo vector at a time (the IK's loop).
+
+        Parameters
+        ----------
+        eta : float, optional
+            As in :meth:`value_and_jacobian`.
+        """
+        return FKEvaluator(self, _ETA if eta is None else float(eta))
+
     # -- storage ------------------------------------------------------------------------------
     def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
         """Arrays for :func:`~emoreact.pipeline.artefacts.write_artefact` under ``prefix/``."""
@@ -253,6 +282,78 @@ class FKModel:
         if any(not np.all(np.isfinite(v)) for v in params.values()):
             raise ArtefactError(f"{where}: FK model {kind!r} contains NaN")
         return cls(kind, arrays[f"{prefix}/s0"], arrays[f"{prefix}/c0"], params)
+
+
+class FKEvaluator:
+    """``Psi(c)`` now and ``dPsi/dc`` at the same ``c`` later, for one servo vector (7,).
+
+    The IK's Levenberg-Marquardt loop (:func:`~._ik.solve_ik`) evaluates ``Psi`` at every trial
+    step but needs the Jacobian only where a step is accepted (about one trial in five on a real
+    video), so :meth:`value` returns, next to ``Psi``, the intermediates from which
+    :meth:`jacobian` finishes ``dPsi/dc`` without evaluating the model again. The model's arrays
+    and ``eta`` are looked up once, when the evaluator is made. Results are bit-identical to
+    :meth:`FKModel.value_and_jacobian` (same operations in the same order).
+
+    Parameters
+    ----------
+    fk : FKModel
+    eta : float
+        Smoothing of the energy model's signed root (see :meth:`FKModel.value_and_jacobian`).
+    """
+
+    __slots__ = ("fk", "eta", "_energy", "_a", "_c0", "_s0f")
+
+    def __init__(self, fk: FKModel, eta: float = _ETA) -> None:
+        self.fk = fk
+        self.eta = float(eta)
+        self._energy = fk.kind == "energy"
+        self._a = fk.params["A"] if self._energy else None
+        self._c0 = fk.c0
+        self._s0f = fk._s0f
+
+    def value(self, c: np.ndarray) -> tuple[np.ndarray, Any]:
+        """``Psi(c)`` flattened, (96,), and the state :meth:`jacobian` needs, for ``c`` (7,)."""
+        if self._energy:
+            return _energy_value(self._a, self._c0, self._s0f, c, self.eta)
+        val, jac = self.fk.value_and_jacobian(c, self.eta)  # the comparators: both at once
+        return val, jac
+
+    @property
+    def batched(self) -> bool:
+        """Whether :meth:`values` evaluates many servo vectors in one go (the energy model)."""
+        return self._energy
+
+    def values(self, cs: np.ndarray) -> tuple[np.ndarray, Any]:
+        """``Psi`` of many servo vectors ``cs`` (k, 7), as :meth:`value` gives each: (k, 96).
+
+        Row ``i`` is bit-identical to ``value(cs[i])`` (elementwise operations, and the
+        model's matrix-vector product as a stack of the same BLAS calls), and
+        :meth:`state_of` gives its state. Only the energy model evaluates them together
+        (:attr:`batched`); the others evaluate row by row.
+        """
+        cs = np.asarray(cs, dtype=float)
+        if not self._energy:
+            rows = [self.value(c) for c in cs]
+            return np.array([v for v, _ in rows]), [st for _, st in rows]
+        x1 = (cs - self._c0) / _SCALE
+        ax = np.abs(x1)
+        z = np.matmul(self._a, (x1 * ax)[:, :, None])[:, :, 0]
+        az = np.abs(z)
+        aa = az + self.eta
+        r = np.sqrt(aa)
+        return self._s0f + z / r, (ax, az, aa, r)
+
+    def state_of(self, states: Any, i: int) -> Any:
+        """The :meth:`value` state of row ``i`` of :meth:`values`."""
+        if not self._energy:
+            return states[i]
+        return tuple(s[i] for s in states)
+
+    def jacobian(self, state: Any) -> np.ndarray:
+        """``dPsi/dc`` (96, 7) at the ``c`` whose :meth:`value` returned ``state``."""
+        if self._energy:
+            return _energy_jacobian(self._a, state)
+        return state
 
 
 # ------------------------------------------------------------------------------------- fitting
@@ -289,6 +390,8 @@ def _fit_bp(x: np.ndarray, ds: np.ndarray, rng: np.random.Generator, hidden: int
     theta0 = np.concatenate([
         rng.normal(0, 1.0 / np.sqrt(m), m * hidden) * 4.0, np.zeros(hidden),
         rng.normal(0, 1.0 / np.sqrt(hidden), hidden * n_comp), np.zeros(n_comp)])
+    from scipy.optimize import minimize  # only fitting needs it, not react's start-up
+
     res = minimize(loss, theta0, jac=True, method="L-BFGS-B",
                    options={"maxiter": int(max_iter), "gtol": 1e-10, "ftol": 1e-14})
     w1, b1, w2, b2 = unpack(res.x)

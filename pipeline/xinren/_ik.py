@@ -41,7 +41,6 @@ alone (``g = 1``); afterwards ``Phi*`` comes from the robot's own last ``d`` out
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..errors import ConfigError, InputError
 from ._fk import FKModel
@@ -114,6 +113,8 @@ def _safe_start(fk: FKModel, x0: np.ndarray) -> np.ndarray:
 
 
 def _lbfgsb(fk, target, phi, g, x0, st: XinrenSettings):
+    from scipy.optimize import minimize  # here: scipy.optimize is ~0.2 s of react's start-up
+
     res = minimize(lambda c: ik_objective(fk, c, target, phi, g, st.shape_scale, st.servo_scale,
                                           st.sqrt_eta), x0, jac=True,
                    method="L-BFGS-B", bounds=[(0.0, 255.0)] * x0.shape[-1],
@@ -121,61 +122,167 @@ def _lbfgsb(fk, target, phi, g, x0, st: XinrenSettings):
     return np.clip(res.x, 0.0, 255.0), int(res.nit)
 
 
+_LAM_MAX = 1e8  # the damping past which a Levenberg-Marquardt iteration gives up
+
+
+def _lm_tail(ev, hf, dg, rhs, x, free, lam, f, target, phi, ws, wc2):
+    """The rest of one Levenberg-Marquardt iteration after a rejected first trial, batched.
+
+    The trials would go on at ``lam, 4 lam, 16 lam, ...`` up to ``_LAM_MAX`` until one lowers
+    ``J``; near convergence none does, and evaluating them one by one is most of the solver's
+    time. Here the systems of every remaining trial are solved in one stacked call and the FK
+    model is evaluated at every trial point in another (row ``k`` bit-identical to trial ``k``
+    alone), and so is ``J`` (the residuals' dot products as a stack of the same BLAS calls, the
+    smoothness sums as row reductions), then the first trial that lowers ``J`` is taken, as the
+    sequential loop would.
+
+    Parameters
+    ----------
+    ev : FKEvaluator
+    hf : ndarray, shape (m, m)
+        Gauss-Newton Hessian of the free servos; ``dg`` (m,) its diagonal + 1e-9.
+    rhs : ndarray, shape (m,)
+        Minus the gradient on the free servos.
+    x : ndarray, shape (7,)
+        Current point; ``free`` (7,) bool, or None when every servo is free.
+    lam : float
+        Damping of the first remaining trial; ``f`` the current ``J``.
+    target, phi, ws, wc2
+        As in :func:`_gn`: ``S*`` (96,), ``Phi*`` (7,) or None, the weights of the two terms.
+
+    Returns
+    -------
+    None when one of the damped systems is singular (the caller goes on one trial at a time,
+    whose recovery from a singular system is the reference); else
+    ``(k, lams, xs, states, fn, r)``: ``k`` the taken trial (-1: none, the iteration gives
+    up), ``lams`` every trial's damping, ``xs`` (K, 7) their points, ``states`` their FK
+    states, ``fn`` and ``r`` (96,) the taken trial's ``J`` and residuals.
+    """
+    lams = [lam]
+    while True:
+        lam *= 4.0
+        if lam > _LAM_MAX:
+            break
+        lams.append(lam)
+    m = len(hf)
+    k_n = len(lams)
+    a = np.repeat(hf[None], k_n, axis=0)
+    a.reshape(k_n, -1)[:, :: m + 1] += np.array(lams)[:, None] * dg
+    try:
+        sol = np.linalg.solve(a, np.broadcast_to(rhs[:, None], (k_n, m, 1)))[:, :, 0]
+    except np.linalg.LinAlgError:
+        return None
+    if free is None:
+        steps = sol
+    else:
+        steps = np.zeros((k_n, len(x)))
+        steps[:, free] = sol
+    xs = (x + steps).clip(0.0, 255.0)
+    psis, states = ev.values(xs)
+    r = ws * (target - psis)
+    fn = np.matmul(r[:, None, :], r[:, :, None])[:, 0, 0]
+    fn = fn + (wc2 * np.add.reduce((xs - phi) ** 2, axis=1) if wc2 else 0.0)
+    lower = np.flatnonzero(fn <= f)
+    if not lower.size:
+        return -1, lams, xs, states, None, None
+    k = int(lower[0])
+    return k, lams, xs, states, fn[k], r[k]
+
+
 def _gn(fk, target, phi, g, x0, st: XinrenSettings):
-    """Bounded Levenberg-Marquardt on the residuals of J (projected steps, active bounds fixed)."""
+    """Bounded Levenberg-Marquardt on the residuals of J (projected steps, active bounds fixed).
+
+    Per frame this runs a few iterations of about five trial steps each on 7 servos and 96
+    residuals, so its cost is numpy's per-call overhead, not arithmetic. Hence: the FK Jacobian
+    is only finished where a trial is accepted (:class:`~._fk.FKEvaluator`), the shape
+    residuals of the accepted point are reused for the gradient, the constant ``(1 - g)`` block
+    of the Hessian is formed once, bound tests and step lengths use Python floats, and after a
+    rejected first trial the remaining trials of the iteration are evaluated together
+    (:func:`_lm_tail`). Every array operation is the one of the plain one-trial-at-a-time
+    formulation on the same numbers, so the iterates are bit-identical to it.
+    """
     ws = np.sqrt(g) / st.shape_scale
     wc2 = (1.0 - g) / st.servo_scale ** 2 if phi is not None else 0.0
     x = np.array(x0, dtype=float)
-    eta = float(st.sqrt_eta)
+    ev = fk.ik_evaluator(float(st.sqrt_eta))
     tol = float(st.gn_tol)
+    n = x.shape[0]
+    h_servo = wc2 * np.eye(n)  # Gauss-Newton Hessian of the smoothness term, constant
 
     def cost(psi, c):
+        # J at c and the weighted shape residuals (kept: the gradient needs them if c is taken)
         r = ws * (target - psi)
-        return r @ r + (wc2 * np.sum((c - phi) ** 2) if wc2 else 0.0)
+        return r @ r + (wc2 * np.add.reduce((c - phi) ** 2) if wc2 else 0.0), r
 
-    psi, jac = fk.value_and_jacobian(x, eta)
-    f = cost(psi, x)
+    psi, state = ev.value(x)
+    f, r = cost(psi, x)
     lam = 1e-3
-    eye = np.eye(x.shape[0])
     it = 0
     for it in range(1, int(st.gn_max_iter) + 1):
-        jr = ws * jac
-        h = jr.T @ jr + wc2 * eye
-        grad = -jr.T @ (ws * (target - psi)) + (wc2 * (x - phi) if wc2 else 0.0)
-        free = ~(((x <= 0.0) & (grad > 0)) | ((x >= 255.0) & (grad < 0)))
-        if not free.any():
-            break
-        all_free = free.all()
-        hf = h if all_free else h[np.ix_(free, free)]
-        dg = np.diag(hf) + 1e-9
-        step = np.zeros_like(x)
+        jr = ws * ev.jacobian(state)
+        h = jr.T @ jr
+        h += h_servo
+        grad = -(jr.T @ r) + (wc2 * (x - phi) if wc2 else 0.0)
+        xl = x.tolist()
+        if min(xl) > 0.0 and max(xl) < 255.0:  # no servo at a bound: all free (NaN goes below)
+            free = None
+        else:
+            free = ~(((x <= 0.0) & (grad > 0)) | ((x >= 255.0) & (grad < 0)))
+            if not free.any():
+                break
+            if free.all():
+                free = None
+        if free is None:
+            hf, rhs = h, -grad
+        else:
+            hf, rhs = h[free][:, free], -grad[free]
+            step = np.zeros_like(x)
+        dg = hf.diagonal() + 1e-9
+        m = len(hf)
+        first = True
         done = False
         while True:
+            if not first and ev.batched:
+                tail = _lm_tail(ev, hf, dg, rhs, x, free, lam, f, target, phi, ws, wc2)
+                if tail is not None:
+                    k, lams, xs, states, fn, rn = tail
+                    if k < 0:
+                        done = True
+                        break
+                    xn = xs[k].copy()
+                    moved = max(abs(u - v) for u, v in zip(xn.tolist(), xl))
+                    small = f - fn <= 1e-10 * max(f, 1e-12)
+                    x, state, f, r = xn, ev.state_of(states, k), fn, rn
+                    lam = max(lams[k] / 3.0, 1e-9)
+                    done = moved < tol or small
+                    break
             a = hf.copy()
-            a.flat[:: len(a) + 1] += lam * dg
+            diag = a.reshape(-1)[:: m + 1]  # a view of a's diagonal
+            diag += lam * dg
             try:
-                sol = np.linalg.solve(a, -(grad if all_free else grad[free]))
+                sol = np.linalg.solve(a, rhs)
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
-            if all_free:
+            if free is None:
                 step = sol
             else:
                 step[free] = sol
-            xn = np.clip(x + step, 0.0, 255.0)
-            psin, jacn = fk.value_and_jacobian(xn, eta)
-            fn = cost(psin, xn)
+            xn = (x + step).clip(0.0, 255.0)
+            psin, staten = ev.value(xn)
+            fn, rn = cost(psin, xn)
             if fn <= f:
-                moved = np.max(np.abs(xn - x))
+                moved = max(abs(u - v) for u, v in zip(xn.tolist(), xl))
                 small = f - fn <= 1e-10 * max(f, 1e-12)
-                x, psi, jac, f = xn, psin, jacn, fn
+                x, state, f, r = xn, staten, fn, rn
                 lam = max(lam / 3.0, 1e-9)
                 done = moved < tol or small
                 break
             lam *= 4.0
-            if lam > 1e8:
+            if lam > _LAM_MAX:
                 done = True
                 break
+            first = False
         if done:
             break
     return x, it

@@ -70,7 +70,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ..errors import ConfigError
 from ._align import align_to
@@ -398,9 +397,16 @@ class FaceRobotSimulator:
         sd = np.array([np.deg2rad(pr.head_rot_deg), pr.head_scale, pr.head_shift_px,
                        pr.head_shift_px])
         e = self.rng.standard_normal((n, 4)) * sd * np.sqrt(1.0 - pr.head_ar**2)
-        zi = (pr.head_ar * self._head)[None, :]
-        out = lfilter([1.0], [1.0, -pr.head_ar], e, axis=0, zi=zi)[0]
-        self._head = out[-1].copy()
+        # h[t] = a h[t-1] + e[t], run as a plain recursion: scipy.signal.lfilter computes the
+        # same one multiply and one add per step, but importing scipy.signal costs react ~0.4 s
+        a = float(pr.head_ar)
+        out = np.empty_like(e)
+        h = np.asarray(self._head, dtype=np.float64)
+        for t in range(n):
+            h = a * h + e[t]
+            out[t] = h
+        if n:
+            self._head = out[-1].copy()
         return out
 
     def observe(self, true_shapes: np.ndarray) -> np.ndarray:
