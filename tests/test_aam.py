@@ -520,3 +520,45 @@ def test_cascade_reads_the_outer_band_when_asked(split):
     assert lv.sdm_w.shape == (sm.tables["sdm_pixels"].size + 50, 68)
     r = aam.fit_aam(m, ds.images[te[0]], ds.landmarks[te[0]] + 2.0)
     assert aam.nme(r.landmarks, ds.landmarks[te[0]]) < 0.08
+
+
+def test_mirrored_fit_averages_the_fits_of_the_image_and_its_mirror(split, model, tmp_path):
+    """``mirror=True``: the mean of the fit in the image and the fit in the mirrored image
+    (mirrored start, iBUG relabelling) mapped back; so the pair is mirror-equivariant, and a
+    model built with ``mirror_fit`` does it by default (kept through save/load)."""
+    from emoreact.pipeline.faces import MIRROR
+
+    ds, tr, va, te = split
+    assert not model.mirror_fit
+    w = ds.images.shape[2]
+
+    def flip(img, pts):
+        p = np.asarray(pts, np.float64)[MIRROR]
+        p[:, 0] = (w - 1) - p[:, 0]
+        return np.ascontiguousarray(img[:, ::-1]), p
+
+    rng = np.random.default_rng(11)
+    for i in te[:4]:
+        init = ds.landmarks[i].astype(np.float64) + rng.normal(0, 2.0, 2)
+        one = aam.fit_aam(model, ds.images[i], init, mirror=False)
+        fimg, finit = flip(ds.images[i], init)
+        other = aam.fit_aam(model, fimg, finit, mirror=False)
+        _, back = flip(fimg, other.landmarks)
+        pair = aam.fit_aam(model, ds.images[i], init, mirror=True)
+        np.testing.assert_allclose(pair.landmarks, (one.landmarks + back) / 2, atol=1e-4)
+        assert np.abs(one.landmarks - back).max() > 1e-3      # two different fits were averaged
+        assert pair.iterations == one.iterations + other.iterations
+        mirrored = aam.fit_aam(model, fimg, finit, mirror=True)
+        np.testing.assert_allclose(flip(fimg, mirrored.landmarks)[1], pair.landmarks, atol=1e-4)
+    m = aam.build_aam(ds.images[tr], ds.landmarks[tr], SMALL.replace(candidates=["sdm"],
+                      mirror_fit=True), np.random.default_rng(0))
+    assert m.mirror_fit
+    aam.save_aam(tmp_path / "m.h5", m)
+    back_m = aam.load_aam(tmp_path / "m.h5")
+    assert back_m.mirror_fit
+    init = ds.landmarks[te[0]].astype(np.float64)
+    np.testing.assert_array_equal(aam.fit_aam(back_m, ds.images[te[0]], init).landmarks,
+                                  aam.fit_aam(back_m, ds.images[te[0]], init, mirror=True).landmarks)
+    with pytest.raises(ConfigError, match="68-point"):
+        aam.build_aam(ds.images[tr], ds.landmarks[tr][:, :48], SMALL.replace(mirror_fit=True),
+                      np.random.default_rng(0))

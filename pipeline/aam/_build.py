@@ -17,7 +17,8 @@ from ..errors import ConfigError, InputError
 from ._algorithms import ALGORITHMS
 from ._appearance import feature_extractor
 from ._detect import init_shape_from_box, learn_box_template, match_box
-from ._fit import estimated_ms, fit_aam, level_image, prepare_image, shape_diagonal, to_level
+from ._fit import (estimated_ms, fit_aam, level_image, mirror_permutation, prepare_image,
+                   shape_diagonal, to_level)
 from ._metrics import nme
 from ._model import AAM, ScaleModel, normalise_texture
 from ._procrustes import align_similarity, apply_similarity, generalised_procrustes, similarity_params
@@ -164,6 +165,8 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, settings: FitAAMSetting
     if not np.all(np.isfinite(L)):
         raise InputError("training landmarks contain NaN")
     n, P = L.shape[:2]
+    if settings.mirror_fit:
+        mirror_permutation(P)  # refuses another markup before any work
     channels = 3 if settings.colour else 1
     extractor = feature_extractor(settings.features)
     tex_channels = extractor.channels(channels)
@@ -292,6 +295,9 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, settings: FitAAMSetting
 
     # choose the algorithm per scale by measurement
     _select_plan(model, images, L, val_images, val_landmarks, errors, settings, rng, log)
+    # the plan is chosen for single fits; a mirrored pair is two of them, averaged
+    if settings.mirror_fit:
+        model.meta["mirror_fit"] = True
     model.meta["build_seconds"] = float(time.perf_counter() - t_start)
     return model
 

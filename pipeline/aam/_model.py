@@ -166,6 +166,12 @@ class AAM:
         return float(self.meta["tolerance"])
 
     @property
+    def mirror_fit(self) -> bool:
+        """Whether fits average with the mirrored image's fit by default (``[fit_aam]
+        mirror_fit``; models built before it have it off)."""
+        return bool(self.meta.get("mirror_fit", False))
+
+    @property
     def detector(self) -> HaarDetector:
         """The Haar detector the model was built with (its box template fits its boxes)."""
         return HaarDetector(**self.meta["detector"])

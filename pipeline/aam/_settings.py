@@ -37,6 +37,9 @@ class FitAAMSettings(Settings):
         ``|b_s|`` limit while fitting, standard deviations.
     tolerance : float >= 0
         Convergence test: a level stops when no landmark moves more than this, frame px.
+    mirror_fit : bool
+        The model's fits also fit the left-right mirrored image and average the two
+        (:func:`~._fit.fit_aam` ``mirror``; 68-point markup only): twice the cost, lower error.
     poic_iterations, aic_iterations : int >= 1
         Iteration limits of project-out and alternating inverse compositional fitting.
     sdm_stages, sdm_pixels, sdm_perturbations, sdm_max_samples : int >= 1
@@ -107,6 +110,7 @@ class FitAAMSettings(Settings):
     appearance_variance: float = 0.98
     shape_clip: float = 3.0
     tolerance: float = 0.05
+    mirror_fit: bool = False
     poic_iterations: int = 20
     aic_iterations: int = 8
     sdm_stages: int = 3
@@ -138,7 +142,7 @@ class FitAAMSettings(Settings):
             raise ConfigError(f"[fit_aam] scales must be increasing fractions in (0, 1], got "
                               f"{list(scales) if isinstance(scales, tuple) else scales!r}")
         self.check_number("diagonal", 20)
-        self.check_flag("colour")
+        self.check_flag("colour", "mirror_fit")
         if self.features not in FEATURES:
             raise ConfigError(f"[fit_aam] features: unknown {self.features!r} "
                               f"(known: {', '.join(FEATURES)})")

@@ -69,7 +69,8 @@ class AAMTracker:
         if self.last is None or periodic:
             res = self._detect(gray)
         else:
-            res = fit_aam(self.model, gray, self.last.landmarks)
+            # from the last frame's fit: no mirrored second fit (AAM.mirror_fit), as in react
+            res = fit_aam(self.model, gray, self.last.landmarks, mirror=False)
             if res.residual > self.redetect_residual:
                 fresh = self._detect(gray)
                 if fresh is not None and fresh.residual < res.residual:

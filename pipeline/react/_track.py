@@ -120,17 +120,22 @@ class GuardedTracker(AAMTracker):
         return max(self.base_threshold, self.factor * float(np.median(self._recent)))
 
     def _fit(self, gray: np.ndarray, init: np.ndarray):
+        # one fit, never the model's mirrored pair (AAM.mirror_fit): on a video most fits start
+        # from the last frame's, and on the real talker even the fits from a Haar box gained
+        # nothing measurable from it (trusted frames and NME against dlib the same) and cost
+        # perception 200 -> 178 frames/s
+        mirror = False
         if self.crop <= 0:
-            return fit_aam(self.model, gray, init)
+            return fit_aam(self.model, gray, init, mirror=mirror)
         h, w = gray.shape[:2]
         lo, hi = init.min(axis=0), init.max(axis=0)
         c, half = (lo + hi) / 2, self.crop * float(np.max(hi - lo)) + 4
         x0, y0 = int(max(0, c[0] - half)), int(max(0, c[1] - half))
         x1, y1 = int(min(w, c[0] + half + 1)), int(min(h, c[1] + half + 1))
         if x1 - x0 < 16 or y1 - y0 < 16:
-            return fit_aam(self.model, gray, init)
+            return fit_aam(self.model, gray, init, mirror=mirror)
         off = np.array([x0, y0], dtype=np.float32)
-        res = fit_aam(self.model, gray[y0:y1, x0:x1], init - off)
+        res = fit_aam(self.model, gray[y0:y1, x0:x1], init - off, mirror=mirror)
         return replace(res, landmarks=(res.landmarks + off).astype(np.float32))
 
     def _anchor(self, box: np.ndarray) -> dict:
