@@ -330,7 +330,7 @@ def test_settings_refuse_bad_values_and_unknown_keys():
     # values are kept as given (an int stays an int): the stored config text does not change
     assert s.as_config()["sdm_spread"] == [0.1, 2, 0.1]
     assert set(s.build_config()) == set(FitAAMSettings.keys()) - {"algorithm", "overlay_faces"}
-    assert s.detector == aam.HaarDetector(1.05, 4, 0.2)
+    assert s.detector == aam.HaarDetector(1.05, 4, 0.2, 64.0)
     assert s.plan_names() is None and s.replace(algorithm="sdm, poic").plan_names() == ("sdm", "poic")
 
 
@@ -562,3 +562,25 @@ def test_mirrored_fit_averages_the_fits_of_the_image_and_its_mirror(split, model
     with pytest.raises(ConfigError, match="68-point"):
         aam.build_aam(ds.images[tr], ds.landmarks[tr][:, :48], SMALL.replace(mirror_fit=True),
                       np.random.default_rng(0))
+
+
+def test_a_small_face_in_a_large_frame_is_found_under_the_size_cap(split):
+    """``min_size_frac`` alone would skip every face below 20 % of a large frame's shorter side;
+    ``min_size_max_px`` caps that floor, and a tracker's own floor (``at_least``) still holds."""
+    ds, _, _, te = split
+    canvas = np.full((720, 1280), 128, np.uint8)
+    face = ds.images[te[0]]                      # a 128 px face image: its face box is ~105 px
+    h, w = face.shape
+    canvas[300:300 + h, 600:600 + w] = face
+    uncapped = aam.HaarDetector(1.05, 4, 0.2)
+    capped = aam.HaarDetector(1.05, 4, 0.2, 64.0)
+    assert uncapped.min_side(canvas.shape) == 144 and capped.min_side(canvas.shape) == 64
+    assert len(uncapped(canvas)) == 0
+    found = capped(canvas)
+    assert len(found) >= 1 and 600 <= found[0, 0] + found[0, 2] / 2 <= 600 + w
+    # a track of a 120 px face looks for faces of >= 0.7 x 120 px, whatever the cap
+    assert capped.at_least(canvas.shape, 84.0).min_side(canvas.shape) == 84
+    assert capped.at_least(canvas.shape, 30.0).min_side(canvas.shape) == 64
+    # on a small frame the cap does not bind: the detector is the fraction's, as before
+    assert capped.min_side((300, 400)) == 60 == uncapped.min_side((300, 400))
+    assert capped.at_least((300, 400), 93.1).min_size_frac == uncapped.at_least((300, 400), 93.1).min_size_frac

@@ -3,7 +3,7 @@ initialisation learned on the training set."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 from typing import Any
 
@@ -13,7 +13,7 @@ import numpy as np
 from ..errors import InputError
 from ._procrustes import align_similarity, apply_similarity
 
-__all__ = ["HaarDetector", "detect_faces", "init_shape_from_box", "learn_box_template",
+__all__ = ["HaarDetector", "detect_faces", "min_face_side", "init_shape_from_box", "learn_box_template",
            "match_box"]
 
 
@@ -26,16 +26,27 @@ def _cascade() -> cv2.CascadeClassifier:
     return cc
 
 
+def min_face_side(shape: tuple[int, ...], min_size_frac: float, min_size_max_px: float) -> int:
+    """The smallest face side (px) the cascade looks for in an image of ``shape``:
+    ``min_size_frac`` of its shorter side, at most ``min_size_max_px`` (0: no cap), at least
+    20 px (the cascade's 24 px window, less its margin)."""
+    side = min(shape[:2]) * float(min_size_frac)
+    if min_size_max_px > 0:
+        side = min(side, float(min_size_max_px))
+    return max(20, int(side))
+
+
 def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors: int = 4,
-                 min_size_frac: float = 0.2) -> np.ndarray:
+                 min_size_frac: float = 0.2, min_size_max_px: float = 0.0) -> np.ndarray:
     """Frontal faces found by OpenCV's Haar cascade, largest first.
 
     Parameters
     ----------
     gray : ndarray, shape (H, W) uint8 (BGR ``(H, W, 3)`` is converted)
     scale_factor, min_neighbors : cascade parameters
-    min_size_frac : float
-        Smallest face side as a fraction of the shorter image side (at least 20 px).
+    min_size_frac, min_size_max_px : float
+        Smallest face side as a fraction of the shorter image side, capped at
+        ``min_size_max_px`` px when > 0 (:func:`min_face_side`).
 
     Returns
     -------
@@ -47,7 +58,7 @@ def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors:
         img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     if img.dtype != np.uint8:
         img = np.clip(img, 0, 255).astype(np.uint8)
-    side = max(20, int(min(img.shape[:2]) * min_size_frac))
+    side = min_face_side(img.shape, min_size_frac, min_size_max_px)
     boxes = _cascade().detectMultiScale(img, scaleFactor=scale_factor, minNeighbors=min_neighbors,
                                         minSize=(side, side))
     boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
@@ -58,8 +69,9 @@ def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors:
 @dataclass(frozen=True)
 class HaarDetector:
     """The Haar-cascade parameters a model was built with (``[fit_aam] scale_factor``,
-    ``min_neighbors``, ``min_size_frac``; the model stores them in ``meta["detector"]``, see
-    :attr:`~._model.AAM.detector`).
+    ``min_neighbors``, ``min_size_frac``, ``min_size_max_px``; the model stores them in
+    ``meta["detector"]``, see :attr:`~._model.AAM.detector`; a model stored before
+    ``min_size_max_px`` existed reads it as 0, no cap).
 
     Values are kept as given (a stored int stays an int), so :meth:`as_dict` gives back exactly
     what was stored.
@@ -68,11 +80,27 @@ class HaarDetector:
     scale_factor: float
     min_neighbors: int
     min_size_frac: float
+    min_size_max_px: float = 0.0
 
     def __call__(self, gray: np.ndarray) -> np.ndarray:
         """Faces in ``gray``, largest first: :func:`detect_faces` with these parameters."""
         return detect_faces(gray, scale_factor=self.scale_factor,
-                            min_neighbors=self.min_neighbors, min_size_frac=self.min_size_frac)
+                            min_neighbors=self.min_neighbors, min_size_frac=self.min_size_frac,
+                            min_size_max_px=self.min_size_max_px)
+
+    def min_side(self, shape: tuple[int, ...]) -> int:
+        """The smallest face side (px) looked for in an image of ``shape``."""
+        return min_face_side(shape, self.min_size_frac, self.min_size_max_px)
+
+    def at_least(self, shape: tuple[int, ...], px: float) -> "HaarDetector":
+        """This detector for images of ``shape``, looking only for faces of at least ``px``
+        besides its own floor (a tracker's face is about a known size: the small scales, most
+        of the cascade's windows, are skipped)."""
+        short = min(shape[:2])
+        frac = float(self.min_size_frac)
+        if self.min_size_max_px > 0 and short * frac > self.min_size_max_px:
+            frac = float(self.min_size_max_px) / short          # the cap binds on this image
+        return replace(self, min_size_frac=max(frac, float(px) / short), min_size_max_px=0.0)
 
     def as_dict(self) -> dict[str, Any]:
         """The parameters as :func:`detect_faces` keywords (the model's ``meta["detector"]``)."""

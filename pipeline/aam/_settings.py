@@ -71,6 +71,10 @@ class FitAAMSettings(Settings):
     min_neighbors : int >= 0
     min_size_frac : float in [0, 1]
         Haar cascade parameters (:class:`HaarDetector`).
+    min_size_max_px : float >= 0
+        Cap on the smallest face side, px (0 = none): ``min_size_frac`` of a large frame's
+        shorter side would miss every face smaller than it (20 % of a 1080p frame is 216 px);
+        capped, a face of this size is found at any resolution.
     algorithm : str
         Fit plan: ``"auto"`` (the one measured at build time) or one algorithm name for every
         scale, or one per scale, comma-separated.
@@ -131,6 +135,7 @@ class FitAAMSettings(Settings):
     scale_factor: float = 1.05
     min_neighbors: int = 4
     min_size_frac: float = 0.2
+    min_size_max_px: float = 64.0
     algorithm: str = "auto"
     overlay_faces: int = 18
 
@@ -178,6 +183,7 @@ class FitAAMSettings(Settings):
                               f"(known: {', '.join(ALGORITHMS)})")
         self.check_number("scale_factor", 1.0, lo_open=True)
         self.check_number("min_size_frac", 0.0, 1.0)
+        self.check_number("min_size_max_px", 0.0)
         self.plan_names()                     # a typo never rebuilds or replaces an artefact
 
     # -- derived views ----------------------------------------------------------------------------
@@ -209,4 +215,5 @@ class FitAAMSettings(Settings):
     def detector(self) -> HaarDetector:
         """The Haar detector these settings describe (stored in the model's ``meta``)."""
         return HaarDetector(scale_factor=self.scale_factor, min_neighbors=self.min_neighbors,
-                            min_size_frac=self.min_size_frac)
+                            min_size_frac=self.min_size_frac,
+                            min_size_max_px=self.min_size_max_px)

@@ -257,7 +257,7 @@ class FaceTracks:
             px = max(20, int(float(self.s.min_face) * bw))
             if min(sub.shape[:2]) < px:
                 continue
-            b = replace(det, min_size_frac=(px + 0.5) / min(sub.shape[:2]))(sub)
+            b = replace(det, min_size_frac=(px + 0.5) / min(sub.shape[:2]), min_size_max_px=0.0)(sub)
             b[:, :2] += np.array([x0, y0], np.float32)
             found.append(b)
         boxes = np.concatenate(found) if found else np.zeros((0, 4), np.float32)

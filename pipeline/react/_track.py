@@ -194,10 +194,8 @@ class GuardedTracker(AAMTracker):
         if self._anchor_now is not None:
             # a track exists: its face is about this big, so skip the cascade's small scales
             # (most of its windows) — about twice as fast on a 400x300 webcam frame
-            side = min(gray.shape[:2])
-            detector = replace(detector, min_size_frac=max(
-                float(detector.min_size_frac),
-                self.min_face * float(self._anchor_now["box"][2]) / side))
+            detector = detector.at_least(gray.shape,
+                                         self.min_face * float(self._anchor_now["box"][2]))
         boxes = detector(gray) if self.region is None and self.exclude is None else \
             self._boxes_here(gray, detector)
         if len(boxes) == 0:
