@@ -55,9 +55,10 @@ from scipy.spatial import Delaunay
 
 from .dataset import FaceDataset
 from .errors import ConfigError, InputError
-from .faces import (MIRROR, AugmentSettings, Expressiveness, PrepareSettings, level_controls,
+from .faces import (AugmentSettings, Expressiveness, PrepareSettings, level_controls,
                     level_label)
 from .faces._expression import apply_controls
+from .faces._shape import mirror_points
 from .faces._shape import EYE_L, EYE_R
 
 # AugmentSettings is defined with PrepareSettings (:mod:`.faces`), of which it is a view
@@ -99,14 +100,7 @@ def mirror_face(image: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.n
     image, points : the mirrored image and landmarks (point ``i`` is the mirror of the source's
         point ``MIRROR[i]``).
     """
-    if points.shape[0] != len(MIRROR):
-        raise InputError(f"mirroring needs {len(MIRROR)}-point iBUG landmarks, got "
-                         f"{points.shape[0]}")
-    w = image.shape[1]
-    flipped = np.ascontiguousarray(image[:, ::-1])
-    moved = np.array(points, dtype=np.float64)
-    moved[:, 0] = (w - 1) - moved[:, 0]
-    return flipped, moved[MIRROR]
+    return np.ascontiguousarray(image[:, ::-1]), mirror_points(points, image.shape[1])
 
 
 def _similarity(points: np.ndarray, scale: float, angle_deg: float,

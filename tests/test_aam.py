@@ -526,17 +526,10 @@ def test_mirrored_fit_averages_the_fits_of_the_image_and_its_mirror(split, model
     """``mirror=True``: the mean of the fit in the image and the fit in the mirrored image
     (mirrored start, iBUG relabelling) mapped back; so the pair is mirror-equivariant, and a
     model built with ``mirror_fit`` does it by default (kept through save/load)."""
-    from emoreact.pipeline.faces import MIRROR
+    from emoreact.pipeline.augment import mirror_face as flip
 
     ds, tr, va, te = split
     assert not model.mirror_fit
-    w = ds.images.shape[2]
-
-    def flip(img, pts):
-        p = np.asarray(pts, np.float64)[MIRROR]
-        p[:, 0] = (w - 1) - p[:, 0]
-        return np.ascontiguousarray(img[:, ::-1]), p
-
     rng = np.random.default_rng(11)
     for i in te[:4]:
         init = ds.landmarks[i].astype(np.float64) + rng.normal(0, 2.0, 2)

@@ -17,7 +17,7 @@ from ..errors import ConfigError, InputError
 from ._algorithms import ALGORITHMS
 from ._appearance import feature_extractor
 from ._detect import init_shape_from_box, learn_box_template, match_box
-from ._fit import (estimated_ms, fit_aam, level_image, mirror_permutation, prepare_image,
+from ._fit import (check_mirror, estimated_ms, fit_aam, level_image, prepare_image,
                    shape_diagonal, to_level)
 from ._metrics import nme
 from ._model import AAM, ScaleModel, normalise_texture
@@ -166,7 +166,7 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, settings: FitAAMSetting
         raise InputError("training landmarks contain NaN")
     n, P = L.shape[:2]
     if settings.mirror_fit:
-        mirror_permutation(P)  # refuses another markup before any work
+        check_mirror(P)  # refuses another markup before any work
     channels = 3 if settings.colour else 1
     extractor = feature_extractor(settings.features)
     tex_channels = extractor.channels(channels)

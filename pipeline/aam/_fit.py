@@ -239,17 +239,17 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     s = np.asarray(init_shape, dtype=np.float64)
     if not np.all(np.isfinite(s)):
         raise InputError("fit_aam: init_shape contains NaN or inf")
-    perm = mirror_permutation(model.n_points) if mirror else None
+    if mirror:
+        check_mirror(model.n_points)
     s_init = s
     s, per_level, (lv, fim, origin, kx, ky, sl) = _fit_levels(model, ws, steps, img, s, clip, tol)
-    if perm is not None:
+    if mirror:
+        from ..faces._shape import mirror_points  # here: the faces package is not needed to fit
+
         w = img.shape[1]
-        s_m = s_init[perm]                                   # the start, mirrored and relabelled
-        s_m[:, 0] = (w - 1) - s_m[:, 0]
-        back, more, _ = _fit_levels(model, ws, steps, np.ascontiguousarray(img[:, ::-1]), s_m,
-                                    clip, tol)
-        back[:, 0] = (w - 1) - back[:, 0]
-        s = (s + back[perm]) / 2
+        back, more, _ = _fit_levels(model, ws, steps, np.ascontiguousarray(img[:, ::-1]),
+                                    mirror_points(s_init, w), clip, tol)
+        s = (s + mirror_points(back, w)) / 2
         sl = to_level(s, kx, ky) - origin
         per_level = [a + b for a, b in zip(per_level, more)]
     # the quality score of the final shape, in the finest level's feature image
@@ -285,21 +285,17 @@ def _fit_levels(model: AAM, ws: FitWorkspace, steps, img: np.ndarray, s: np.ndar
     return s, per_level, (lv, fim, origin, kx, ky, sl)
 
 
-def mirror_permutation(n_points: int) -> np.ndarray:
-    """Point index of each point's left-right mirror image: the iBUG 68-point symmetry
-    (:data:`emoreact.pipeline.faces.MIRROR`).
+def check_mirror(n_points: int) -> None:
+    """Refuse a mirrored fit for another markup than iBUG's 68 points, the only one whose
+    left-right symmetry is known (:data:`emoreact.pipeline.faces.MIRROR`).
 
     Raises
     ------
     ConfigError
-        Another markup (the symmetry is only known for 68 points).
     """
     if n_points != 68:
         raise ConfigError(f"[fit_aam] mirror_fit needs the iBUG 68-point markup, the model has "
                           f"{n_points} points")
-    from ..faces._shape import MIRROR  # here: the faces package is not needed to fit
-
-    return MIRROR
 
 
 def level_cost(model: AAM, level: int) -> LevelCost:

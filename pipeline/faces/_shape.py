@@ -19,7 +19,7 @@ from .._similarity import align_similarity, apply_similarity, generalised_procru
 __all__ = [
     "N_POINTS",
     "JAW", "BROW_R", "BROW_L", "NOSE_BRIDGE", "NOSE_BASE", "EYE_R", "EYE_L", "LIP_OUTER",
-    "LIP_INNER", "MIRROR",
+    "LIP_INNER", "MIRROR", "mirror_points",
     "procrustes_align",
     "align_to",
     "shape_modes_path",
@@ -53,6 +53,27 @@ MIRROR = np.array(
     + [64, 63, 62, 61, 60, 67, 66, 65],           # inner lip
     dtype=np.intp,
 )
+
+
+def mirror_points(points: np.ndarray, width: int) -> np.ndarray:
+    """iBUG 68 points as seen in the left-right mirror image of an image ``width`` px wide:
+    ``x' = width - 1 - x``, point ``i`` being the mirror of the source's point ``MIRROR[i]``.
+
+    Parameters
+    ----------
+    points : ndarray, shape (68, 2)
+    width : int
+
+    Returns
+    -------
+    ndarray, shape (68, 2) float64 (mirroring twice gives the points back)
+    """
+    p = np.array(points, dtype=np.float64)
+    if p.shape != (len(MIRROR), 2):
+        raise InputError(f"mirroring needs {len(MIRROR)}-point iBUG landmarks, got shape "
+                         f"{p.shape}")
+    p[:, 0] = (width - 1) - p[:, 0]
+    return p[MIRROR]
 
 
 def _eye_centres(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -83,7 +83,12 @@ def _energy_value(a: np.ndarray, c0: np.ndarray, s0f: np.ndarray, c: np.ndarray,
     # _signed_sqrt in the same order, so both give the same bits
     x1 = (c - c0) / _SCALE
     ax = np.abs(x1)
-    z = a @ (x1 * ax)
+    return _energy_root(s0f, a @ (x1 * ax), ax, eta)
+
+
+def _energy_root(s0f: np.ndarray, z: np.ndarray, ax: np.ndarray, eta: float
+                 ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    # the signed root of Eq. (8) from z = A (x |x|), elementwise: one servo vector or a stack
     az = np.abs(z)
     aa = az + eta
     r = np.sqrt(aa)
@@ -338,10 +343,7 @@ class FKEvaluator:
         x1 = (cs - self._c0) / _SCALE
         ax = np.abs(x1)
         z = np.matmul(self._a, (x1 * ax)[:, :, None])[:, :, 0]
-        az = np.abs(z)
-        aa = az + self.eta
-        r = np.sqrt(aa)
-        return self._s0f + z / r, (ax, az, aa, r)
+        return _energy_root(self._s0f, z, ax, self.eta)
 
     def state_of(self, states: Any, i: int) -> Any:
         """The :meth:`value` state of row ``i`` of :meth:`values`."""
