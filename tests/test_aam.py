@@ -577,3 +577,25 @@ def test_a_small_face_in_a_large_frame_is_found_under_the_size_cap(split):
     # on a small frame the cap does not bind: the detector is the fraction's, as before
     assert capped.min_side((300, 400)) == 60 == uncapped.min_side((300, 400))
     assert capped.at_least((300, 400), 93.1).min_size_frac == uncapped.at_least((300, 400), 93.1).min_size_frac
+
+
+def test_detection_in_a_window_finds_the_face_there_and_only_there(split):
+    """``window`` scans part of the frame for the whole frame's face sizes and returns boxes in
+    frame pixels; ``max_side`` drops larger faces."""
+    ds, _, _, te = split
+    canvas = np.full((300, 400), 128, np.uint8)
+    face = ds.images[te[0]]
+    h, w = face.shape
+    canvas[90:90 + h, 200:200 + w] = face
+    det = aam.HaarDetector(1.05, 4, 0.2, 64.0)
+    whole = det(canvas)
+    assert len(whole) >= 1
+    x, y, bw, bh = whole[0]
+    win = (int(x - 0.25 * bw), int(y - 0.25 * bh), int(x + 1.25 * bw) + 1, int(y + 1.25 * bh) + 1)
+    inside = det(canvas, win)
+    assert len(inside) >= 1
+    # the same face, in frame pixels (the scan grid moves with the window: a few px)
+    np.testing.assert_allclose(inside[0], whole[0], atol=0.06 * bw)
+    assert len(det(canvas, (0, 0, 180, 300))) == 0            # the face is not in the left part
+    assert len(det(canvas, (200, 90, 240, 130))) == 0          # smaller than the smallest face
+    assert len(det(canvas, win, max_side=0.6 * bw)) == 0       # only faces larger than allowed

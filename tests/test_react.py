@@ -503,6 +503,45 @@ def test_guarded_tracker_follows_and_recovers(tiny_models):
     assert tr.update(np.full_like(frames[0], 128)) is None and tr.last is None
 
 
+def test_guarded_tracker_re_anchors_in_a_window_around_its_face(tiny_models, monkeypatch):
+    """While a face is tracked, a re-detection scans only a window around it (``search``), for
+    faces of the sizes the checks allow: the whole frame only for the first detection."""
+    from emoreact.pipeline.aam import _detect, load_aam, nme
+    from emoreact.pipeline.react import GuardedTracker
+
+    aam = load_aam(tiny_models / "aam.h5")
+    frames, truth = _clip_frames_and_truth(tiny_models)
+    calls, frame = [], [0]
+    scan = _detect.detect_faces
+
+    def spy(gray, **kw):
+        calls.append((kw.get("window"), kw.get("max_side", 0.0), frame[0]))
+        return scan(gray, **kw)
+
+    monkeypatch.setattr(_detect, "detect_faces", spy)
+    tr = GuardedTracker(aam, ReactSettings(redetect_every=5))
+    fits = []
+    for i, g in enumerate(frames[:30]):
+        frame[0] = i
+        fits.append(tr.update(g))
+    assert all(f is not None for f in fits)
+    assert calls[0] == (None, 0.0, 0) and len(calls) >= 5
+    lo, hi = truth.min(axis=1), truth.max(axis=1)   # (n_frames, 2): the true face's extent
+    for window, big, i in calls[1:]:
+        # found in the window (no whole-frame scan after it), and the window holds the face
+        assert window is not None and big > 0
+        assert window[0] <= lo[i, 0] and window[1] <= lo[i, 1]
+        assert hi[i, 0] <= window[2] and hi[i, 1] <= window[3]
+    err = nme(np.stack([f.landmarks for f in fits]).astype(np.float64), truth[:30])
+    assert np.median(err) < 0.12
+    # search = 0: every re-detection scans the whole frame
+    calls.clear()
+    tr = GuardedTracker(aam, ReactSettings(redetect_every=5, search=0.0))
+    for g in frames[:30]:
+        tr.update(g)
+    assert len(calls) >= 5 and all(c[:2] == (None, 0.0) for c in calls)
+
+
 def test_cli_react_holds_on_frames_without_a_face(tiny_models, tmp_path):
     from emoreact.pipeline.artefacts import read_artefact
 

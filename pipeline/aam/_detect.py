@@ -37,7 +37,9 @@ def min_face_side(shape: tuple[int, ...], min_size_frac: float, min_size_max_px:
 
 
 def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors: int = 4,
-                 min_size_frac: float = 0.2, min_size_max_px: float = 0.0) -> np.ndarray:
+                 min_size_frac: float = 0.2, min_size_max_px: float = 0.0,
+                 window: tuple[int, int, int, int] | None = None, max_side: float = 0.0
+                 ) -> np.ndarray:
     """Frontal faces found by OpenCV's Haar cascade, largest first.
 
     Parameters
@@ -47,6 +49,13 @@ def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors:
     min_size_frac, min_size_max_px : float
         Smallest face side as a fraction of the shorter image side, capped at
         ``min_size_max_px`` px when > 0 (:func:`min_face_side`).
+    window : (x0, y0, x1, y1) of int, optional
+        Scan only this part of the image (pixel bounds, end exclusive; clipped to the image),
+        for the same face sizes as the whole image (the floor is the whole image's). Boxes are
+        returned in image pixels. The cascade's cost is its number of windows, so a window
+        around a tracked face costs a fraction of a whole frame.
+    max_side : float
+        Largest face side looked for, px (0 = no limit).
 
     Returns
     -------
@@ -59,9 +68,19 @@ def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors:
     if img.dtype != np.uint8:
         img = np.clip(img, 0, 255).astype(np.uint8)
     side = min_face_side(img.shape, min_size_frac, min_size_max_px)
+    x0 = y0 = 0
+    if window is not None:
+        h, w = img.shape
+        x0, y0 = max(0, int(window[0])), max(0, int(window[1]))
+        x1, y1 = min(w, int(window[2])), min(h, int(window[3]))
+        if x1 - x0 < side or y1 - y0 < side:     # no face of the allowed sizes fits in it
+            return np.zeros((0, 4), np.float32)
+        img = img[y0:y1, x0:x1]
+    big = max(int(max_side), side) if max_side > 0 else 0
     boxes = _cascade().detectMultiScale(img, scaleFactor=scale_factor, minNeighbors=min_neighbors,
-                                        minSize=(side, side))
+                                        minSize=(side, side), maxSize=(big, big))
     boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
+    boxes[:, :2] += (x0, y0)
     order = np.argsort(-(boxes[:, 2] * boxes[:, 3]), kind="stable")
     return boxes[order]
 
@@ -82,11 +101,14 @@ class HaarDetector:
     min_size_frac: float
     min_size_max_px: float = 0.0
 
-    def __call__(self, gray: np.ndarray) -> np.ndarray:
-        """Faces in ``gray``, largest first: :func:`detect_faces` with these parameters."""
+    def __call__(self, gray: np.ndarray, window: tuple[int, int, int, int] | None = None,
+                 max_side: float = 0.0) -> np.ndarray:
+        """Faces in ``gray`` (only in ``window`` and at most ``max_side`` px, if given), largest
+        first: :func:`detect_faces` with these parameters."""
         return detect_faces(gray, scale_factor=self.scale_factor,
                             min_neighbors=self.min_neighbors, min_size_frac=self.min_size_frac,
-                            min_size_max_px=self.min_size_max_px)
+                            min_size_max_px=self.min_size_max_px, window=window,
+                            max_side=max_side)
 
     def min_side(self, shape: tuple[int, ...]) -> int:
         """The smallest face side (px) looked for in an image of ``shape``."""

@@ -46,7 +46,7 @@ class ReactSettings(Settings):
     neutral_min_frames : int
         XIN-REN's neutral face needs at least this many frames in the neutral band.
     redetect_every, redetect_factor, window, size_ratio, max_shift, max_jump, min_face,
-    lost_residual, crop
+    lost_residual, crop, search
         Tracking (:class:`GuardedTracker`).
     max_novelty : float
         Out-of-range gate on the network's standardised inputs, training sd (0 = off).
@@ -98,6 +98,7 @@ class ReactSettings(Settings):
     min_face: float = 0.7
     lost_residual: float = 0.9
     crop: float = 1.0
+    search: float = 0.25
     max_novelty: float = 4.0
     onset_s: float = 0.2
     faces: str = "largest"
@@ -128,6 +129,7 @@ class ReactSettings(Settings):
         self.check_number("window", 1, integer=True)
         self.check_number("min_face", 0.0, 1.0, lo_open=True)
         self.check_number("crop", 0.0)
+        self.check_number("search", 0.0)
         self.check_number("max_novelty", 0.0, what="[react] max_novelty / --max-novelty (0 = off)")
         self.check_number("onset_s", 0.0, what="[react] onset_s (seconds)")
         self.check_flag("annotate")

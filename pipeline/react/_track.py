@@ -19,7 +19,8 @@ measured in the model's own warped frame, stays ordinary. So here:
   is first restarted from the box template moved to where the track is, without running the
   detector; only if that fails too does the detector run;
 * the detector also runs every ``redetect_every`` frames to re-anchor the track (a missed
-  detection then keeps the tracked fit);
+  detection then keeps the tracked fit); while a face is tracked it scans a window around it
+  (``search``) and the whole frame only when the window has no face;
 * a fit failing the checks drops the track and the detector runs again on the same frame; if
   that fails as well, the frame has no face.
 
@@ -62,7 +63,9 @@ class GuardedTracker(AAMTracker):
         widths), ``min_face`` (while a track exists the detector looks for faces at least this
         fraction of its box), ``redetect_every`` (0 = never), ``lost_residual`` (a fit worse
         than this is never a face), ``crop`` (half-side of the fitting crop in units of the
-        shape's size; 0 = whole frame). Default: ``ReactSettings()``.
+        shape's size; 0 = whole frame), ``search`` (while tracked, the detector first scans only
+        a window this many box widths around the track's face; 0 = the whole frame). Default:
+        ``ReactSettings()``.
 
     Attributes
     ----------
@@ -94,6 +97,7 @@ class GuardedTracker(AAMTracker):
         self.every = int(s.redetect_every)
         self.lost_residual = float(s.lost_residual)
         self.crop = float(s.crop)
+        self.search = float(s.search)
         self._recent: deque[float] = deque(maxlen=int(s.window))
         self.box: np.ndarray | None = None
         self._anchor_now: dict | None = None
@@ -191,13 +195,14 @@ class GuardedTracker(AAMTracker):
         """
         self.detections += 1
         detector = self.model.detector  # the cascade parameters the model was built with
-        if self._anchor_now is not None:
-            # a track exists: its face is about this big, so skip the cascade's small scales
-            # (most of its windows) — about twice as fast on a 400x300 webcam frame
-            detector = detector.at_least(gray.shape,
-                                         self.min_face * float(self._anchor_now["box"][2]))
-        boxes = detector(gray) if self.region is None and self.exclude is None else \
-            self._boxes_here(gray, detector)
+        near = self._near_track(prev)
+        boxes = np.zeros((0, 4), np.float32)
+        if near is not None:
+            window, side = near
+            boxes = self._mine(detector.at_least(gray.shape, side / self.size_ratio)(
+                gray, window, side * self.size_ratio))
+        if not len(boxes):     # not where the track is, or no track: the whole frame
+            boxes = self._boxes_here(gray, self._track_detector(gray, detector))
         if len(boxes) == 0:
             return None, None
         big = boxes[0]
@@ -217,13 +222,52 @@ class GuardedTracker(AAMTracker):
         tried.sort(key=lambda c: c[:4])
         return tried[0][4], tried[0][5]
 
+    def _track_detector(self, gray: np.ndarray, detector):
+        """The detector for a whole-frame scan: while a track exists its face is about as big as
+        its box, so the cascade's small scales (most of its windows) are skipped — about twice
+        as fast on a 400x300 webcam frame."""
+        if self._anchor_now is None:
+            return detector
+        return detector.at_least(gray.shape, self.min_face * float(self._anchor_now["box"][2]))
+
+    def _near_track(self, prev) -> tuple[tuple[int, int, int, int], float] | None:
+        """Where and how big the detector looks first while a face is tracked: ``(window,
+        side)``, the track's Haar box moved to the last fit (``prev``) and scaled with it
+        (``side`` px), grown by ``search`` box sides on every side; faces of ``side /
+        size_ratio`` to ``side * size_ratio`` are looked for, the sizes the plausibility checks
+        allow a fit of. None (no track, or ``search`` 0): the whole frame only.
+
+        A tracked face cannot leave the window between two frames (``max_jump`` is a tenth of a
+        box), and the cascade's cost is its number of windows, most of them at the small
+        scales: re-anchoring a track this way costs a quarter of a whole-frame scan (cap12:
+        ~5 against ~20 ms). When the window has no face, the caller scans the whole frame.
+        """
+        a = self._anchor_now
+        if a is None or prev is None or self.search <= 0:
+            return None
+        grow = _diag(prev.landmarks) / a["diag"]
+        x, y, w, h = a["box"]
+        w, h = w * grow, h * grow
+        cx, cy = prev.landmarks.mean(axis=0) + (a["box"][:2] + a["box"][2:] / 2 - a["centre"]) * grow
+        m = self.search * max(w, h)
+        window = (int(np.floor(cx - w / 2 - m)), int(np.floor(cy - h / 2 - m)),
+                  int(np.ceil(cx + w / 2 + m)) + 1, int(np.ceil(cy + h / 2 + m)) + 1)
+        return window, float(max(w, h))
+
     def _boxes_here(self, gray: np.ndarray, detector) -> np.ndarray:
-        """The detector's boxes centred inside ``region`` and not in an ``exclude`` box, largest
-        first. The detector still scans the whole frame: a window of it would move the cascade's
-        scan grid and resampling against the face (boxes a pixel off, fits that differ), so a
-        face's track sees the very boxes a video of that face alone would give it."""
+        """The whole frame's detections that are this track's (:meth:`_mine`), largest first;
+        with :attr:`boxes_of`, one frame's detections are shared by all tracks. The detector
+        scans the whole frame, not the track's ``region``: a window of it would move the
+        cascade's scan grid and resampling against the face (boxes a pixel off, fits that
+        differ), so a face's track sees the very boxes a video of that face alone would give it
+        (its re-anchoring window, :meth:`_near_track`, is its own in both cases)."""
         boxes = detector(gray) if self.boxes_of is None else self.boxes_of(gray, detector)
-        if not len(boxes):
+        return self._mine(boxes)
+
+    def _mine(self, boxes: np.ndarray) -> np.ndarray:
+        """The boxes ``(k, 4)`` centred inside ``region`` and not in an ``exclude`` box (all of
+        them with neither)."""
+        if not len(boxes) or (self.region is None and self.exclude is None):
             return boxes
         c = boxes[:, :2] + boxes[:, 2:] / 2  # (k, 2) centres
         keep = np.ones(len(boxes), dtype=bool)
