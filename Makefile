@@ -16,6 +16,9 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test]"
+	# byte-compile the package as a wheel install does (an editable one does not, and with
+	# PYTHONDONTWRITEBYTECODE set every command would recompile ~100 modules: ~0.17 s a run)
+	$(BIN)/python -m compileall -q api cli pipeline
 	touch $(STAMP)
 
 test: install

@@ -13,6 +13,7 @@ makes its own for the steps before the model is complete (:func:`~._build.build_
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import cv2
@@ -73,9 +74,6 @@ class LevelWorkspace:
         self.A0 = np.ascontiguousarray(sm.tex_mean, dtype=np.float32)
         self.A = np.ascontiguousarray(sm.tex_modes, dtype=np.float32)
         self.At = np.ascontiguousarray(self.A.T)
-        self.Ap = np.ascontiguousarray(photometric_basis(sm.tex_modes, sm.tex_mean),
-                                       dtype=np.float32)
-        self.Apt = np.ascontiguousarray(self.Ap.T)
         # gradient tables are absent from models built for the regression cascade only
         self.R = np.ascontiguousarray(t["poic_r"], dtype=np.float32) if "poic_r" in t else None
         rep = np.repeat(np.arange(sm.frame.n_pixels), self.channels)
@@ -101,6 +99,19 @@ class LevelWorkspace:
                              np.column_stack([-self.s0c[:, 1], self.s0c[:, 0]]).ravel()]) / self.s0n
         self._to_b = self.Ps / self.sigma           # frame-pixel offset from s0 -> b_s
         self._from_b = self.Ps * self.sigma         # and back
+
+    @cached_property
+    def Ap(self) -> np.ndarray:
+        """Orthonormal basis ``(D, kg + 2)`` of the photometric subspace project-out IC removes
+        (:func:`photometric_basis`); made on first use: its QR is ~50 ms a level of a HOG model,
+        and a regression-only plan never needs it."""
+        return np.ascontiguousarray(photometric_basis(self.sm.tex_modes, self.sm.tex_mean),
+                                    dtype=np.float32)
+
+    @cached_property
+    def Apt(self) -> np.ndarray:
+        """``Ap.T`` ``(kg + 2, D)``, contiguous."""
+        return np.ascontiguousarray(self.Ap.T)
 
     @property
     def has_gradients(self) -> bool:
