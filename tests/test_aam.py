@@ -599,3 +599,33 @@ def test_detection_in_a_window_finds_the_face_there_and_only_there(split):
     assert len(det(canvas, (0, 0, 180, 300))) == 0            # the face is not in the left part
     assert len(det(canvas, (200, 90, 240, 130))) == 0          # smaller than the smallest face
     assert len(det(canvas, win, max_side=0.6 * bw)) == 0       # only faces larger than allowed
+
+
+@pytest.mark.parametrize("name", ["grey", "igo", "hog"])
+def test_mirrored_features_are_the_features_of_the_mirrored_image(name):
+    """``FeatureImage.mirror`` (what the mirrored fit pair reads) equals the extractor run on
+    the left-right flipped image: a wrong bin permutation or sign would break it."""
+    rng = np.random.default_rng(4)
+    img = cv2.GaussianBlur(rng.uniform(0, 255, (60, 47)).astype(np.float32), (0, 0), 1.5)
+    f = aam.feature_extractor(name)
+    np.testing.assert_allclose(f.mirror(f(img)), f(np.ascontiguousarray(img[:, ::-1])),
+                               atol=1e-4 * max(1.0, float(np.abs(f(img)).max())))
+
+
+def test_a_fit_in_a_large_image_reads_only_the_part_around_the_face(split, model):
+    """A face in a large frame is fitted from a crop around it, resized only there: the fit is
+    the same wherever that frame is cut, as long as the cut holds the crop (resizing the whole
+    frame would put the level images on another pixel grid and change it)."""
+    ds, _, _, te = split
+    face = cv2.resize(ds.images[te[1]], None, fx=2.0, fy=2.0, interpolation=cv2.INTER_CUBIC)
+    canvas = np.full((900, 1200), 110, np.uint8)
+    canvas[300:300 + face.shape[0], 500:500 + face.shape[1]] = face
+    init = (ds.landmarks[te[1]].astype(np.float64) + 0.5) * 2.0 - 0.5 + [500, 300]
+    init += np.random.default_rng(2).normal(0, 3.0, 2)
+    whole = aam.fit_aam(model, canvas, init, mirror=False)
+    assert aam.nme(whole.landmarks.astype(np.float64),
+                   (ds.landmarks[te[1]] + 0.5) * 2.0 - 0.5 + [500, 300]) < 0.1
+    x0, y0 = 120, 60                           # a cut that still holds the fit's crop
+    cut = aam.fit_aam(model, canvas[y0:, x0:], init - [x0, y0], mirror=False)
+    np.testing.assert_allclose(cut.landmarks + [x0, y0], whole.landmarks, atol=1e-3)
+    assert cut.residual == pytest.approx(whole.residual, abs=1e-6)

@@ -57,6 +57,21 @@ class FeatureImage:
         model figure draws it like a grey texture)."""
         return texture[:, 0]
 
+    def mirror(self, features: np.ndarray) -> np.ndarray:
+        """The feature image of the left-right mirrored input, from this one's: ``f(I[:, ::-1])
+        = mirror(f(I))`` (to rounding). The mirrored fit pair (:func:`~._fit.fit_aam`) reads
+        both of its images from one feature computation this way.
+
+        Parameters
+        ----------
+        features : ndarray, shape (h, w[, C]) float32
+
+        Returns
+        -------
+        ndarray, same shape, C-contiguous
+        """
+        return np.ascontiguousarray(features[:, ::-1])
+
 
 def _grey(image: np.ndarray) -> np.ndarray:
     if image.ndim == 3:
@@ -117,6 +132,12 @@ class IGOFeatures(FeatureImage):
         inv = 1.0 / (_magnitude(gx, gy) + np.float32(self.eps))
         return np.dstack([gx * inv, gy * inv])
 
+    def mirror(self, features: np.ndarray) -> np.ndarray:
+        """Mirrored, the x gradient changes sign: ``(cos φ, sin φ) -> (-cos φ, sin φ)``."""
+        out = np.ascontiguousarray(features[:, ::-1])
+        np.negative(out[..., 0], out=out[..., 0])
+        return out
+
 
 @dataclass(frozen=True)
 class HOGFeatures(FeatureImage):
@@ -150,6 +171,12 @@ class HOGFeatures(FeatureImage):
     def preview(self, texture: np.ndarray) -> np.ndarray:
         """The local edge energy (norm over the bins)."""
         return np.linalg.norm(texture, axis=1)
+
+    def mirror(self, features: np.ndarray) -> np.ndarray:
+        """Mirrored, a gradient at angle θ points at π - θ: bin ``b`` takes the votes of bin
+        ``(bins/2 - b) mod bins`` (every filter here is left-right symmetric)."""
+        perm = (self.bins // 2 - np.arange(self.bins)) % self.bins
+        return np.ascontiguousarray(features[:, ::-1][..., perm])
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         gx, gy = _gradients(image, 0.0)

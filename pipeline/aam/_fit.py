@@ -124,6 +124,79 @@ def feature_view(extractor: FeatureImage, im: np.ndarray, s: np.ndarray
     return extractor(im[y0:y1, x0:x1]), np.array([x0, y0], dtype=np.float64)
 
 
+#: a fit reads only a crop of the image this many start-shape sizes around the start shape's
+#: box (plus 4 px): each level moves the shape by at most half its size (``_plausible_step``),
+#: so the fit never reaches beyond it, and a face in a large photograph then costs what a
+#: face-sized image does (a 1440x1080 frame: 7.5 -> 2.5 ms a fit instead of resizing the
+#: whole image at every level)
+FIT_CROP = 1.0
+
+
+def fit_crop(image: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The part of ``image`` a fit from shape ``s`` ``(P, 2)`` reads (:data:`FIT_CROP`; a view,
+    no copy) and its origin ``(2,)``: ``s_crop = s - origin``. The whole image when the crop
+    would hold more than half of it."""
+    h, w = image.shape[:2]
+    lo, hi = s.min(axis=0), s.max(axis=0)
+    c, half = (lo + hi) / 2, FIT_CROP * float(np.max(hi - lo)) + 4
+    x0, y0 = int(max(0, c[0] - half)), int(max(0, c[1] - half))
+    x1, y1 = int(min(w, c[0] + half + 1)), int(min(h, c[1] + half + 1))
+    # only where it saves at least half the image: a face-sized image is fitted whole, on the
+    # very pixel grid the model was built on
+    if x1 - x0 < 16 or y1 - y0 < 16 or 2 * (x1 - x0) * (y1 - y0) > h * w:
+        return image, np.zeros(2)
+    return image[y0:y1, x0:x1], np.array([x0, y0], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class LevelView:
+    """One level's feature view of an image (:func:`level_view`) and its pixel maps: a point
+    ``s`` of the image is at ``view(s) = to_level(s - offset, kx, ky) - origin`` of
+    ``features``."""
+
+    features: np.ndarray
+    origin: np.ndarray
+    kx: float
+    ky: float
+    offset: np.ndarray
+
+    def view(self, s: np.ndarray) -> np.ndarray:
+        """Image pixels ``(P, 2)`` -> view pixels."""
+        return to_level(s - self.offset, self.kx, self.ky) - self.origin
+
+    def image(self, v: np.ndarray) -> np.ndarray:
+        """View pixels ``(P, 2)`` -> image pixels (the inverse of :meth:`view`)."""
+        return from_level(v + self.origin, self.kx, self.ky) + self.offset
+
+
+def level_view(extractor: FeatureImage, img: np.ndarray, s: np.ndarray, k: float,
+               channels: int) -> LevelView:
+    """The feature image a fit samples at a level of scale ``k`` around shape ``s`` ``(P, 2)``
+    (image px; several shapes stacked get one view around all of them), from ``img`` (any
+    dtype, converted by :func:`prepare_image` to ``channels``).
+
+    A downscaled level (``k < 0.9``, :func:`level_image`) resizes only the part of the image the
+    view needs (its margin plus the area filter's reach), not the whole image: a face in an HD
+    frame or a photograph then costs about what a face-sized image does. The crop's pixel grid
+    is the image's (integer offset), so the level image is the whole image's resized up to the
+    resampling grid's phase.
+    """
+    h, w = img.shape[:2]
+    off = np.zeros(2)
+    if k < 0.9:
+        lo, hi = s.min(axis=0), s.max(axis=0)
+        pad = VIEW_MARGIN * float(np.hypot(*(hi - lo))) + (6.0 + 2.0) / k + 2.0
+        x0, y0 = (int(max(0, np.floor(v - pad))) for v in lo)
+        x1, y1 = int(min(w, np.ceil(hi[0] + pad) + 1)), int(min(h, np.ceil(hi[1] + pad) + 1))
+        # only where it saves at least half the resizing: a face-sized image is resized whole,
+        # on the very pixel grid the model was built on
+        if x1 - x0 >= 16 and y1 - y0 >= 16 and 2 * (x1 - x0) * (y1 - y0) <= h * w:
+            img, off = img[y0:y1, x0:x1], np.array([x0, y0], dtype=np.float64)
+    im, kx, ky = level_image(prepare_image(img, channels), k)
+    fim, origin = feature_view(extractor, im, to_level(s - off, kx, ky))
+    return LevelView(fim, origin, kx, ky, off)
+
+
 def to_level(s: np.ndarray, kx: float, ky: float) -> np.ndarray:
     """Image pixels -> level-image pixels of :func:`level_image`'s maps ``kx, ky``."""
     return (s + 0.5) * np.array([kx, ky]) - 0.5
@@ -235,28 +308,20 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     ws = model.workspace if workspace is None else workspace
     if ws.model is not model:
         raise ValueError("fit_aam: this workspace belongs to another model")
-    img = prepare_image(image, model.channels)
     s = np.asarray(init_shape, dtype=np.float64)
     if not np.all(np.isfinite(s)):
         raise InputError("fit_aam: init_shape contains NaN or inf")
     if mirror:
         check_mirror(model.n_points)
-    s_init = s
-    s, per_level, (lv, fim, origin, kx, ky, sl) = _fit_levels(model, ws, steps, img, s, clip, tol)
-    if mirror:
-        from ..faces._shape import mirror_points  # here: the faces package is not needed to fit
-
-        w = img.shape[1]
-        back, more, _ = _fit_levels(model, ws, steps, np.ascontiguousarray(img[:, ::-1]),
-                                    mirror_points(s_init, w), clip, tol)
-        s = (s + mirror_points(back, w)) / 2
-        sl = to_level(s, kx, ky) - origin
-        per_level = [a + b for a, b in zip(per_level, more)]
+    img, off = fit_crop(np.asarray(image), s)
+    s = s - off
+    fit = _fit_mirrored_pair if mirror else _fit_levels
+    s, per_level, lv, view = fit(model, ws, steps, img, s, clip, tol)
     # the quality score of the final shape, in the finest level's feature image
-    residual, b_g = lv.explain(lv.sample(fim, sl))
+    residual, b_g = lv.explain(lv.sample(view.features, view.view(s)))
     b_s, _, _ = model.shape_params(s, clip=clip)
     c = model.appearance_params(b_s, b_g)
-    return FitResult(landmarks=s.astype(np.float32), b_s=b_s.astype(np.float32),
+    return FitResult(landmarks=(s + off).astype(np.float32), b_s=b_s.astype(np.float32),
                      c=c.astype(np.float32), residual=residual,
                      converged=bool(residual <= model.residual_threshold),
                      iterations=int(sum(per_level)), time_ms=(time.perf_counter() - t0) * 1e3,
@@ -266,23 +331,56 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
 def _fit_levels(model: AAM, ws: FitWorkspace, steps, img: np.ndarray, s: np.ndarray,
                 clip: float, tol: float):
     """The coarse-to-fine loop of :func:`fit_aam` from image-pixel shape ``s`` ``(P, 2)``:
-    ``(shape, iterations per level, (finest level workspace, its feature view, the view's origin,
-    kx, ky, the shape in the view))``."""
+    ``(shape, iterations per level, finest level workspace, its LevelView)``."""
     d0 = max(shape_diagonal(s), 1e-6)
     per_level = []
-    extractor = model.extractor
     for lv, sm, (algorithm, iterations) in zip(ws.levels, model.scales, steps):
         algorithm.check(lv)
-        im, kx, ky = level_image(img, sm.factor * model.view_diagonal / d0)
-        s_lv = to_level(s, kx, ky)
-        fim, origin = feature_view(extractor, im, s_lv)
-        s_in, _, _, _ = lv.project(s_lv - origin, clip)
-        sl, n = algorithm.fit(lv, fim, s_in, iterations, clip, tol)
-        if not _plausible_step(s_in, sl):
-            sl = s_in                     # a diverged level is undone rather than passed on
-        per_level.append(int(n))
-        s = from_level(sl + origin, kx, ky)
-    return s, per_level, (lv, fim, origin, kx, ky, sl)
+        view = level_view(model.extractor, img, s, sm.factor * model.view_diagonal / d0,
+                          model.channels)
+        s, n = _fit_level(lv, algorithm, iterations, view.features, view.view(s), clip, tol)
+        per_level.append(n)
+        s = view.image(s)
+    return s, per_level, lv, view
+
+
+def _fit_level(lv, algorithm, iterations: int, features: np.ndarray, start: np.ndarray,
+               clip: float, tol: float) -> tuple[np.ndarray, int]:
+    """One level's fit from ``start`` (view px, ``(P, 2)``): ``(shape, iterations)``; a diverged
+    level is undone (the projected start is passed on) rather than passed on."""
+    s_in, _, _, _ = lv.project(start, clip)
+    sl, n = algorithm.fit(lv, features, s_in, iterations, clip, tol)
+    return (sl if _plausible_step(s_in, sl) else s_in), int(n)
+
+
+def _fit_mirrored_pair(model: AAM, ws: FitWorkspace, steps, img: np.ndarray, s: np.ndarray,
+                       clip: float, tol: float):
+    """:func:`_fit_levels` of the image and of its left-right mirror image together, from shape
+    ``s`` ``(P, 2)`` and its mirror: ``(mean shape, iterations per level summed over the pair,
+    finest level workspace, the image's LevelView there)``.
+
+    Both fits run level by level on one level image and one feature image: the view is placed
+    around both current shapes, and the mirror fit reads the mirrored features
+    (:meth:`FeatureImage.mirror`, equal to the features of the mirrored image to rounding) from
+    the mirror of its start (points relabelled by the iBUG symmetry), its result mapped back.
+    That halves the pair's resizing and feature work, and no mirrored copy of the image is made.
+    """
+    from ..faces._shape import mirror_points  # here: the faces package is not needed to fit
+
+    d0 = max(shape_diagonal(s), 1e-6)
+    t = s                                       # the mirror fit's shape, mapped back
+    per_level = []
+    for lv, sm, (algorithm, iterations) in zip(ws.levels, model.scales, steps):
+        algorithm.check(lv)
+        view = level_view(model.extractor, img, np.concatenate([s, t]),
+                          sm.factor * model.view_diagonal / d0, model.channels)
+        width = view.features.shape[1]
+        a, n = _fit_level(lv, algorithm, iterations, view.features, view.view(s), clip, tol)
+        b, m = _fit_level(lv, algorithm, iterations, model.extractor.mirror(view.features),
+                          mirror_points(view.view(t), width), clip, tol)
+        s, t = view.image(a), view.image(mirror_points(b, width))
+        per_level.append(n + m)
+    return (s + t) / 2, per_level, lv, view
 
 
 def check_mirror(n_points: int) -> None:
