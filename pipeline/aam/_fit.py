@@ -132,18 +132,19 @@ def feature_view(extractor: FeatureImage, im: np.ndarray, s: np.ndarray
 FIT_CROP = 1.0
 
 
-def fit_crop(image: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The part of ``image`` a fit from shape ``s`` ``(P, 2)`` reads (:data:`FIT_CROP`; a view,
-    no copy) and its origin ``(2,)``: ``s_crop = s - origin``. The whole image when the crop
-    would hold more than half of it."""
+def fit_crop(image: np.ndarray, s: np.ndarray, *, factor: float = FIT_CROP,
+             most: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The part of ``image`` a fit from shape ``s`` ``(P, 2)`` reads: ``factor`` shape sizes
+    around its box, plus 4 px (a view, no copy), and its origin ``(2,)``: ``s_crop = s -
+    origin``. The whole image (origin 0) when the crop would be more than ``most`` of it (by
+    default: only where it saves at least half the image, so a face-sized image is fitted on
+    the very grid the model was built on) or under 16 px a side."""
     h, w = image.shape[:2]
     lo, hi = s.min(axis=0), s.max(axis=0)
-    c, half = (lo + hi) / 2, FIT_CROP * float(np.max(hi - lo)) + 4
+    c, half = (lo + hi) / 2, factor * float(np.max(hi - lo)) + 4
     x0, y0 = int(max(0, c[0] - half)), int(max(0, c[1] - half))
     x1, y1 = int(min(w, c[0] + half + 1)), int(min(h, c[1] + half + 1))
-    # only where it saves at least half the image: a face-sized image is fitted whole, on the
-    # very pixel grid the model was built on
-    if x1 - x0 < 16 or y1 - y0 < 16 or 2 * (x1 - x0) * (y1 - y0) > h * w:
+    if x1 - x0 < 16 or y1 - y0 < 16 or (x1 - x0) * (y1 - y0) > most * h * w:
         return image, np.zeros(2)
     return image[y0:y1, x0:x1], np.array([x0, y0], dtype=np.float64)
 

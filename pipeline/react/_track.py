@@ -41,6 +41,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..aam import AAMTracker, fit_aam, init_shape_from_box
+from ..aam._fit import fit_crop
 from ._settings import ReactSettings
 
 __all__ = ["GuardedTracker"]
@@ -131,15 +132,13 @@ class GuardedTracker(AAMTracker):
         mirror = False
         if self.crop <= 0:
             return fit_aam(self.model, gray, init, mirror=mirror)
-        h, w = gray.shape[:2]
-        lo, hi = init.min(axis=0), init.max(axis=0)
-        c, half = (lo + hi) / 2, self.crop * float(np.max(hi - lo)) + 4
-        x0, y0 = int(max(0, c[0] - half)), int(max(0, c[1] - half))
-        x1, y1 = int(min(w, c[0] + half + 1)), int(min(h, c[1] + half + 1))
-        if x1 - x0 < 16 or y1 - y0 < 16:
+        # always the crop (most=1), also where it is most of the frame: a track's fits then do
+        # not change grid when the face comes near the camera
+        part, off = fit_crop(gray, init, factor=self.crop, most=1.0)
+        if not off.any() and part.shape == gray.shape:
             return fit_aam(self.model, gray, init, mirror=mirror)
-        off = np.array([x0, y0], dtype=np.float32)
-        res = fit_aam(self.model, gray[y0:y1, x0:x1], init - off, mirror=mirror)
+        off = off.astype(np.float32)
+        res = fit_aam(self.model, part, init - off, mirror=mirror)
         return replace(res, landmarks=(res.landmarks + off).astype(np.float32))
 
     def _anchor(self, box: np.ndarray) -> dict:
