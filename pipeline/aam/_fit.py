@@ -73,13 +73,18 @@ def prepare_image(image: np.ndarray, channels: int) -> np.ndarray:
     return np.ascontiguousarray(img, dtype=np.float32)
 
 
+#: a level image is the image resized by its scale only below this (area averaging); at or above
+#: it the face is sampled bilinearly from the image itself
+RESIZE_BELOW = 0.9
+
+
 def level_image(img: np.ndarray, k: float) -> tuple[np.ndarray, float, float]:
     """``img`` resized by ``k`` (area-averaged) when the face is larger than the frame.
 
     Returns the image and the x/y maps ``x' = (x + 0.5) kx - 0.5``; faces smaller than the frame
     are sampled bilinearly from the unresized image (k = 1), in training and in fitting alike.
     """
-    if k >= 0.9:
+    if k >= RESIZE_BELOW:
         return img, 1.0, 1.0
     h, w = img.shape[:2]
     nw, nh = max(int(round(w * k)), 8), max(int(round(h * k)), 8)
@@ -115,20 +120,28 @@ def feature_view(extractor: FeatureImage, im: np.ndarray, s: np.ndarray
     if extractor.identity:
         return im, np.zeros(2)
     h, w = im.shape[:2]
-    lo, hi = s.min(axis=0), s.max(axis=0)
-    pad = VIEW_MARGIN * float(np.hypot(*(hi - lo))) + 6.0
-    x0, y0 = (int(max(0, np.floor(v - pad))) for v in lo)
-    x1, y1 = int(min(w, np.ceil(hi[0] + pad) + 1)), int(min(h, np.ceil(hi[1] + pad) + 1))
+    x0, y0, x1, y1 = _view_box(s, 6.0, im.shape)
     if x1 - x0 < 8 or y1 - y0 < 8:                       # shape outside the image: whole image
         x0, y0, x1, y1 = 0, 0, w, h
     return extractor(im[y0:y1, x0:x1]), np.array([x0, y0], dtype=np.float64)
 
 
+def _view_box(s: np.ndarray, extra: float, shape: tuple[int, ...]) -> tuple[int, int, int, int]:
+    """Pixel bounds ``(x0, y0, x1, y1)`` (end exclusive, clipped to an image of ``shape``) of
+    the box of ``s`` ``(P, 2)`` grown by :data:`VIEW_MARGIN` of its diagonal plus ``extra`` px
+    on every side."""
+    h, w = shape[:2]
+    lo, hi = s.min(axis=0), s.max(axis=0)
+    pad = VIEW_MARGIN * float(np.hypot(*(hi - lo))) + extra
+    x0, y0 = (int(max(0, np.floor(v - pad))) for v in lo)
+    x1, y1 = int(min(w, np.ceil(hi[0] + pad) + 1)), int(min(h, np.ceil(hi[1] + pad) + 1))
+    return x0, y0, x1, y1
+
+
 #: a fit reads only a crop of the image this many start-shape sizes around the start shape's
 #: box (plus 4 px): each level moves the shape by at most half its size (``_plausible_step``),
-#: so the fit never reaches beyond it, and a face in a large photograph then costs what a
-#: face-sized image does (a 1440x1080 frame: 7.5 -> 2.5 ms a fit instead of resizing the
-#: whole image at every level)
+#: so the fit never reaches beyond it, and a face in a large photograph costs little more than
+#: in a face-sized image (a face in a 1440x1080 frame, with level_view: one fit 6.6 -> ~4 ms)
 FIT_CROP = 1.0
 
 
@@ -176,19 +189,17 @@ def level_view(extractor: FeatureImage, img: np.ndarray, s: np.ndarray, k: float
     (image px; several shapes stacked get one view around all of them), from ``img`` (any
     dtype, converted by :func:`prepare_image` to ``channels``).
 
-    A downscaled level (``k < 0.9``, :func:`level_image`) resizes only the part of the image the
-    view needs (its margin plus the area filter's reach), not the whole image: a face in an HD
-    frame or a photograph then costs about what a face-sized image does. The crop's pixel grid
-    is the image's (integer offset), so the level image is the whole image's resized up to the
-    resampling grid's phase.
+    A downscaled level (``k <`` :data:`RESIZE_BELOW`, :func:`level_image`) resizes only the
+    part of the image the view needs (its margin plus the area filter's reach), not the whole
+    image: a face in an HD frame or a photograph then costs about what a face-sized image does.
+    The crop's pixel grid is the image's (integer offset), so the level image is the whole
+    image's resized up to the resampling grid's phase.
     """
     h, w = img.shape[:2]
     off = np.zeros(2)
-    if k < 0.9:
-        lo, hi = s.min(axis=0), s.max(axis=0)
-        pad = VIEW_MARGIN * float(np.hypot(*(hi - lo))) + (6.0 + 2.0) / k + 2.0
-        x0, y0 = (int(max(0, np.floor(v - pad))) for v in lo)
-        x1, y1 = int(min(w, np.ceil(hi[0] + pad) + 1)), int(min(h, np.ceil(hi[1] + pad) + 1))
+    if k < RESIZE_BELOW:
+        # the view's margin in image px (feature_view's 6 level px, the area filter's 2) + 2
+        x0, y0, x1, y1 = _view_box(s, (6.0 + 2.0) / k + 2.0, img.shape)
         # only where it saves at least half the resizing: a face-sized image is resized whole,
         # on the very pixel grid the model was built on
         if x1 - x0 >= 16 and y1 - y0 >= 16 and 2 * (x1 - x0) * (y1 - y0) <= h * w:
@@ -273,8 +284,9 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     start, points relabelled by the iBUG 68-point symmetry) and the two fits, mapped back, are
     averaged: the regressor's errors on a face and on its mirror image are partly independent,
     so their mean is closer to the truth (real faces, 4 subject-disjoint folds: mean NME 0.0371
-    -> 0.0353, median 0.0315 -> 0.0285), at twice the cost. The quality score is the texture
-    residual of the averaged shape.
+    -> 0.0353, median 0.0315 -> 0.0285), at about 1.6 times the cost (the two fits share each
+    level's image and feature image). The quality score is the texture residual of the averaged
+    shape.
 
     Parameters
     ----------

@@ -135,8 +135,6 @@ class GuardedTracker(AAMTracker):
         # always the crop (most=1), also where it is most of the frame: a track's fits then do
         # not change grid when the face comes near the camera
         part, off = fit_crop(gray, init, factor=self.crop, most=1.0)
-        if not off.any() and part.shape == gray.shape:
-            return fit_aam(self.model, gray, init, mirror=mirror)
         off = off.astype(np.float32)
         res = fit_aam(self.model, part, init - off, mirror=mirror)
         return replace(res, landmarks=(res.landmarks + off).astype(np.float32))
@@ -245,9 +243,9 @@ class GuardedTracker(AAMTracker):
         if a is None or prev is None or self.search <= 0:
             return None
         grow = _diag(prev.landmarks) / a["diag"]
-        x, y, w, h = a["box"]
-        w, h = w * grow, h * grow
-        cx, cy = prev.landmarks.mean(axis=0) + (a["box"][:2] + a["box"][2:] / 2 - a["centre"]) * grow
+        w, h = a["box"][2:] * grow
+        box_centre = a["box"][:2] + a["box"][2:] / 2
+        cx, cy = prev.landmarks.mean(axis=0) + (box_centre - a["centre"]) * grow
         m = self.search * max(w, h)
         window = (int(np.floor(cx - w / 2 - m)), int(np.floor(cy - h / 2 - m)),
                   int(np.ceil(cx + w / 2 + m)) + 1, int(np.ceil(cy + h / 2 + m)) + 1)
