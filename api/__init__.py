@@ -135,7 +135,8 @@ def fit_faces(image: np.ndarray, models: ReactionModels, *, boxes: np.ndarray | 
 
 
 def read_levels(landmarks: np.ndarray, models: ReactionModels, *,
-                baseline: np.ndarray | None = None) -> np.ndarray:
+                baseline: np.ndarray | None = None, baseline_estimator: str = "mode"
+                ) -> np.ndarray:
     """The emotion level of each face from its landmarks (seed 000 §3 features, §4 network).
 
     Parameters
@@ -146,7 +147,11 @@ def read_levels(landmarks: np.ndarray, models: ReactionModels, *,
         Its ``emotion`` network is used.
     baseline : ndarray, shape (F,), optional
         For a network trained relative to each person's neutral (``subject_baseline =
-        "median"``): that person's median features; default the median over these faces.
+        "median"``): that person's neutral features; default estimated from these faces (pass
+        all the faces of ONE person) by ``baseline_estimator``, as react does.
+    baseline_estimator : {"mode", "median"}
+        :func:`emoreact.pipeline.emotion.person_baseline` (react's ``[react]
+        baseline_estimator``); not used when ``baseline`` is given or the network has none.
 
     Returns
     -------
@@ -157,6 +162,10 @@ def read_levels(landmarks: np.ndarray, models: ReactionModels, *,
 
     lm = np.asarray(landmarks, dtype=np.float32)
     feats, names = shape_features(lm[None] if lm.ndim == 2 else lm)
+    if baseline is None and getattr(models.emotion, "baseline", "none") == "median":
+        from .pipeline.emotion import person_baseline
+
+        baseline = person_baseline(feats, baseline_estimator)
     kw = {} if baseline is None else {"baseline": baseline}
     return np.asarray(models.emotion.predict(feats, list(names), **kw), dtype=np.float64)
 

@@ -475,10 +475,12 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def dlib_on_video(py: Path | None, video: Path, digest: str) -> tuple[dict | None, str]:
-    """dlib's detector + predictor on every frame, cached by the video's SHA-256."""
-    if DLIB_CACHE.exists():
-        d = np.load(DLIB_CACHE)
+def dlib_on_video(py: Path | None, video: Path, digest: str,
+                  cache: Path | None = DLIB_CACHE) -> tuple[dict | None, str]:
+    """dlib's detector + predictor on every frame, cached in ``cache`` (None: not cached) by the
+    video's SHA-256."""
+    if cache is not None and cache.exists():
+        d = np.load(cache)
         if str(d["video_sha256"]) == digest:
             return {k: d[k] for k in d.files}, "cached"
     if py is None:
@@ -505,8 +507,9 @@ def dlib_on_video(py: Path | None, video: Path, digest: str) -> tuple[dict | Non
         info = json.loads(r.stdout.strip().splitlines()[-1])
         d = dict(np.load(fout))
     d.update(video_sha256=np.array(digest), seconds=np.array(info["seconds"]), upsample=np.array(0))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    np.savez(DLIB_CACHE, **d)
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(cache, **d)
     return d, "computed"
 
 
@@ -527,12 +530,14 @@ def _attr(v):
     return v
 
 
-def run_react(video: Path) -> tuple[dict, Path | None, str]:
-    """The product's command with default settings; (info, reaction.h5 in a temp dir, tmp)."""
+def run_react(video: Path, config: Path | None = None) -> tuple[dict, Path | None, str]:
+    """The product's command with default settings (or ``--config config`` over them); (info,
+    reaction.h5 in a temp dir, tmp)."""
     exe = Path(sys.executable).parent / "emoreact"
     cmd = [str(exe)] if exe.exists() else [shutil.which("emoreact") or "emoreact"]
     tmp = tempfile.mkdtemp(prefix="bench_real_faces_react_")
-    cmd += ["--quiet", "--out", tmp, "react", str(video), "--no-video"]
+    cmd += ["--quiet", *(["--config", str(config)] if config else []), "--out", tmp,
+            "react", str(video), "--no-video"]
     if shutil.which("taskset"):
         cmd = ["taskset", "-c", "0", *cmd]
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}

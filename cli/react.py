@@ -48,8 +48,12 @@ _RUN_OWN = "<out>/gestures.h5"
                    "([react] neutral_band; [] there = the trajectory library's).")
 @click.option("--baseline-frames", type=int, default=None, metavar="N",
               help="With a model trained with subject_baseline = median: the person's neutral is "
-                   "the median over the first N face frames (causal) instead of all of them "
+                   "estimated from the first N face frames (causal) instead of all of them "
                    "(0; [react] baseline_frames).")
+@click.option("--baseline-estimator", type=click.Choice(["mode", "median"]), default=None,
+              help="How the person's neutral is estimated from those frames: the densest point "
+                   "of their features near the median (mode, default) or the median "
+                   "([react] baseline_estimator).")
 @click.option("--max-novelty", type=float, default=None, metavar="Z",
               help="Do not act on a face frame whose network input has a feature more than Z "
                    "training sd out ([react] max_novelty; 0 = no gating).")
@@ -71,8 +75,8 @@ _RUN_OWN = "<out>/gestures.h5"
 @click.pass_obj
 def react(ctx: RunContext, videos: tuple[Path, ...], aam, model, trajectories, fk, classifier,
           policy, gestures, smoothing,
-          folder_fps, max_frames, neutral_band, baseline_frames, max_novelty, faces, person,
-          no_video, jobs,
+          folder_fps, max_frames, neutral_band, baseline_frames, baseline_estimator, max_novelty,
+          faces, person, no_video, jobs,
           scheduler, rosbag, force) -> None:
     """React to each VIDEO (any video OpenCV decodes, a folder of frames, or a folder of videos).
 
@@ -91,7 +95,8 @@ def react(ctx: RunContext, videos: tuple[Path, ...], aam, model, trajectories, f
 
     settings = ctx.settings(ReactSettings, smoothing=smoothing, folder_fps=folder_fps,
                             max_frames=max_frames, neutral_band=neutral_band,
-                            baseline_frames=baseline_frames, max_novelty=max_novelty,
+                            baseline_frames=baseline_frames,
+                            baseline_estimator=baseline_estimator, max_novelty=max_novelty,
                             faces=faces, person=person, annotate=False if no_video else None)
     files = ModelFiles.resolve(out=ctx.path(), aam=aam, model=model, trajectories=trajectories,
                                fk=fk, classifier=classifier, policy=policy,

@@ -65,6 +65,11 @@ def test_api_pieces_agree_with_the_reaction(clip):
     err = np.linalg.norm(faces.landmarks[0] - r.perception.landmarks[0], axis=1)
     assert np.median(err) < 2.0, np.median(err)
     assert emoreact.read_levels(faces.landmarks[0], models).shape == (1,)
+    # all of one person's frames: the levels react read, with react's estimate of their neutral
+    per = r.perception
+    found = per.face_found
+    np.testing.assert_allclose(emoreact.read_levels(per.landmarks[found], models),
+                               per.raw_level[found], atol=1e-6)
     with pytest.raises(emoreact.ConfigError):
         emoreact.ReactSettings(smoothing="median")
     with pytest.raises(emoreact.ArtefactError, match="emoreact train"):

@@ -390,14 +390,15 @@ def test_cli_react_end_to_end(tiny_models):
     # identity normalisation: the default model reads the face relative to its median features
     # over the video's face frames, and the artefact says which baseline was used
     from emoreact.pipeline.aam import FEATURE_NAMES
-    from emoreact.pipeline.emotion import feature_baseline, load_emotion_model
+    from emoreact.pipeline.emotion import load_emotion_model, person_baseline
 
     assert art.attrs["subject_baseline"] == load_emotion_model(tiny_models / "model.h5").baseline
     if art.attrs["subject_baseline"] == "median":
         found = art["face_found"]
         assert art.attrs["baseline_rows"] == found.sum() and art.attrs["baseline_frames"] == 0
+        assert art.attrs["baseline_estimator"] == "mode"
         np.testing.assert_allclose([art.attrs["baseline"][k] for k in FEATURE_NAMES],
-                                   feature_baseline(art["features"][found]), rtol=1e-5)
+                                   person_baseline(art["features"][found], "mode"), rtol=1e-5)
     assert art.attrs["xinren_G_S"] > 0 and 0 <= art.attrs["xinren_G_D"] <= 100
     # out-of-range gating: the stored novelty is max |z| of the network's own standardised inputs
     found = art["face_found"]

@@ -20,8 +20,10 @@ from emoreact.pipeline.emotion import (
     EmotionModel,
     TrainSettings,
     feature_baseline,
+    feature_mode,
     load_emotion_model,
     load_features,
+    person_baseline,
     subject_baselines,
     teacher_features,
     train_emotion,
@@ -161,7 +163,7 @@ def _perceive(model, feats, lost, **kw):
                     features_fn=_features_fn, **kw)
 
 
-def test_react_reads_the_face_relative_to_the_tracked_persons_median():
+def test_react_reads_the_face_relative_to_the_tracked_persons_neutral():
     rng = np.random.default_rng(4)
     arch = Architecture(n_inputs=F, hidden=(5,), activation="tanh")
     w = rng.normal(0, 0.6, size=arch.n_weights).astype(np.float32)
@@ -172,8 +174,11 @@ def test_react_reads_the_face_relative_to_the_tracked_persons_median():
     lost = [0, 3, 4]
     face = np.setdiff1d(np.arange(30), lost)
     per = _perceive(median, feats, lost)
-    base = np.median(feats[face].astype(np.float64), axis=0)
+    # the default estimator is the mode near the median; "median" is the training rule
+    base = feature_mode(feats[face])
     np.testing.assert_allclose(per.baseline, base, rtol=1e-6)
+    np.testing.assert_allclose(_perceive(median, feats, lost, baseline_estimator="median").baseline,
+                               np.median(feats[face].astype(np.float64), axis=0), rtol=1e-6)
     assert per.baseline_rows == face.size and np.isnan(per.raw_level[lost]).all()
     np.testing.assert_allclose(per.raw_level[face], median.predict(feats[face], baseline=base),
                                atol=1e-6)
@@ -187,9 +192,53 @@ def test_react_reads_the_face_relative_to_the_tracked_persons_median():
     assert np.abs(_perceive(none, shifted, lost).raw_level[face] - pn.raw_level[face]).max() > 0.05
     # causal: only the first N face frames (frames 1, 2, 5, 6, 7) shape the baseline
     pc = _perceive(median, feats, lost, baseline_frames=5)
-    np.testing.assert_allclose(pc.baseline, np.median(feats[[1, 2, 5, 6, 7]], axis=0), rtol=1e-6)
+    np.testing.assert_allclose(pc.baseline, feature_mode(feats[[1, 2, 5, 6, 7]]), rtol=1e-6)
     assert pc.baseline_rows == 5
     later = feats.copy()
     later[20:] += 3.0  # what comes after the first N face frames does not move the baseline
     np.testing.assert_allclose(_perceive(median, later, lost, baseline_frames=5).baseline,
                                pc.baseline, rtol=1e-6)
+
+
+def test_the_mode_finds_the_neutral_that_a_held_expression_drags_the_median_from():
+    rng = np.random.default_rng(7)
+    expression = np.array([2.0, -1.5, 1.0, 0.0])  # where 35 % of the frames sit; neutral is 0
+    X = np.vstack([rng.normal(0, 0.3, (65, 4)), rng.normal(expression, 0.3, (35, 4))])
+    mode, median = feature_mode(X), feature_baseline(X)
+    assert np.abs(mode).max() < 0.15
+    assert np.linalg.norm(mode) < 0.5 * np.linalg.norm(median)
+    # balanced excursions (every training subject): the mode stays at the neutral like the median
+    B = np.vstack([rng.normal(0, 0.3, (50, 4)), rng.normal(expression, 0.3, (25, 4)),
+                   rng.normal(-expression, 0.3, (25, 4))])
+    assert np.abs(feature_mode(B)).max() < 0.15
+    # moving the person moves their neutral with them; rows without a face are ignored
+    c = np.array([5.0, -3.0, 0.5, 10.0])
+    np.testing.assert_allclose(feature_mode(X + c), mode + c, atol=1e-9)
+    Xn = np.vstack([X, np.full((3, 4), np.nan)])
+    np.testing.assert_allclose(feature_mode(Xn), mode, atol=1e-12)
+    assert np.isnan(feature_mode(np.full((2, 4), np.nan))).all()
+    np.testing.assert_allclose(feature_mode(X[:1]), X[0])
+    # a feature constant in most frames (MAD 0) keeps that value
+    K = X.copy()
+    K[:80, 3] = 1.25
+    assert feature_mode(K)[3] == pytest.approx(1.25, abs=1e-9)
+    # the bandwidth: wider tends to the mean (the held expression pulls it), and must be > 0
+    assert np.linalg.norm(feature_mode(X, bandwidth=50.0) - X.mean(axis=0)) < 0.05
+    with pytest.raises(InputError, match="bandwidth"):
+        feature_mode(X, bandwidth=0.0)
+    # one dispatcher for react's estimators
+    np.testing.assert_allclose(person_baseline(X, "mode"), mode)
+    np.testing.assert_allclose(person_baseline(X, "median"), median)
+    with pytest.raises(InputError, match="neutral estimator"):
+        person_baseline(X, "mean")
+
+
+def test_react_settings_check_the_neutral_estimator():
+    from emoreact.pipeline.react import ReactSettings
+
+    assert ReactSettings().baseline_estimator == "mode"
+    with pytest.raises(ConfigError, match="baseline_estimator"):
+        ReactSettings(baseline_estimator="mean").validate()
+    for bad in (0.0, -1.0, 101.0, float("nan")):
+        with pytest.raises(ConfigError, match="baseline_bandwidth"):
+            ReactSettings(baseline_bandwidth=bad).validate()

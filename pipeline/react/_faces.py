@@ -460,6 +460,8 @@ def perceive_faces(frames: Iterable[Frame], model, emotion_model, *, settings: R
         perceptions[fid] = face_perception(
             times, lms, res, conv, found, det, iters, n_points, emotion_model,
             features_fn=features_fn, baseline_frames=int(settings.baseline_frames),
+            baseline_estimator=settings.baseline_estimator,
+            baseline_bandwidth=float(settings.baseline_bandwidth),
             max_novelty=float(settings.max_novelty), t0=t0)
     person, rule = choose_person(perceptions, settings, frame_size)
     return FaceSet(ids=sorted(perceptions), perceptions=perceptions, person=person, rule=rule,

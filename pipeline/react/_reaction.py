@@ -266,6 +266,8 @@ class Reaction:
                       # identity normalisation: the rule of the model and the person's neutral used
                       "subject_baseline": net.baseline,
                       "baseline_frames": int(self.settings.baseline_frames),
+                      "baseline_estimator": (self.settings.baseline_estimator
+                                             if per.baseline is not None else "none"),
                       "baseline_rows": per.baseline_rows,
                       "baseline": ({} if per.baseline is None else
                                    {k: float(v) for k, v in zip(per.feature_names, per.baseline)}),
@@ -468,6 +470,8 @@ def react_video(video: str | Path | VideoInfo, *, models: ReactionModels,
         tracker = GuardedTracker(models.aam, s)
         per = perceive(frames, tracker, models.emotion, lost_residual=tracker.lost_residual,
                        features_fn=shape_features, baseline_frames=int(s.baseline_frames),
+                       baseline_estimator=s.baseline_estimator,
+                       baseline_bandwidth=float(s.baseline_bandwidth),
                        max_novelty=float(s.max_novelty), on_face=crops, on_image=body_pose)
     expression = None
     if crops is not None:

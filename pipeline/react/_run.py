@@ -65,7 +65,7 @@ class Perception:
         The person's median features the network's level is relative to (a ``"median"`` model);
         None for a ``"none"`` model.
     baseline_rows : int
-        Face frames the baseline is the median of (0 without one).
+        Face frames the baseline is estimated from (0 without one).
     novelty : ndarray, shape (n,) float32
         Input-novelty score ``max_i |z_i|`` of the network's standardised inputs (training-split
         standard deviations, :meth:`EmotionModel.standardised`); NaN where no face.
@@ -158,7 +158,8 @@ def trusted_frames(novelty: np.ndarray, face_found: np.ndarray, max_novelty: flo
 
 def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: float,
              features_fn: Callable, on_frame: Callable[[int], None] | None = None,
-             baseline_frames: int = 0, max_novelty: float = 0.0,
+             baseline_frames: int = 0, baseline_estimator: str = "mode",
+             baseline_bandwidth: float = 2.0, max_novelty: float = 0.0,
              on_face: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
              on_image: Callable[[int, np.ndarray, np.ndarray | None], None] | None = None
              ) -> Perception:
@@ -181,8 +182,14 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
     on_frame : callable, optional
         Called with the frame index after each frame (progress).
     baseline_frames : int
-        For a ``"median"`` model: 0 = the person's baseline is the median over all the video's
-        face frames; N > 0 = over the first N face frames only (causal). Ignored otherwise.
+        For a ``"median"`` model: 0 = the person's baseline is estimated from all the video's
+        face frames; N > 0 = from the first N face frames only (causal). Ignored otherwise.
+    baseline_estimator : {"mode", "median"}
+        How the person's neutral is estimated from those frames
+        (:func:`emoreact.pipeline.emotion.person_baseline`): the densest point of their features
+        near the median (mean shift), or the median itself.
+    baseline_bandwidth : float
+        The mode's kernel, robust sd (:func:`~emoreact.pipeline.emotion.feature_mode`).
     max_novelty : float
         Out-of-range gate on :func:`novelty_score` of the network's standardised inputs: a face
         frame above it is untrusted (its level is not smoothed nor acted on; the face still
@@ -247,13 +254,15 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
         raise NoFaceError(f"no face found in any of the {n} frames")
     return face_perception(times, lms, res, conv, found, det, iters, n_points, emotion_model,
                            features_fn=features_fn, baseline_frames=baseline_frames,
-                           max_novelty=max_novelty, t0=t0,
+                           baseline_estimator=baseline_estimator,
+                           baseline_bandwidth=baseline_bandwidth, max_novelty=max_novelty, t0=t0,
                            fits_rejected=int(getattr(tracker, "rejected", 0)))
 
 
 def face_perception(times: list, lms: list, res: list, conv: list, found: list, det: list,
                     iters: list, n_points: int | None, emotion_model, *, features_fn: Callable,
                     baseline_frames: int, max_novelty: float, t0: float,
+                    baseline_estimator: str = "mode", baseline_bandwidth: float = 2.0,
                     fits_rejected: int = 0) -> Perception:
     """One face's :class:`Perception` from its per-frame fit records (n frames, at least one a
     face frame): landmarks, features and the network's level of every face frame, in one call.
@@ -267,7 +276,8 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
         Fit residual (NaN: no fit), converged, face found, detector ran, iterations.
     n_points : int or None
         Landmarks per shape (None: 68).
-    emotion_model, features_fn, baseline_frames, max_novelty
+    emotion_model, features_fn, baseline_frames, max_novelty, baseline_estimator,
+    baseline_bandwidth
         As :func:`perceive` (the baseline is this face's own: one person).
     t0 : float
         ``time.perf_counter()`` at the loop's start (``seconds`` runs to the end of this call).
@@ -285,14 +295,15 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
     level = np.full(n, np.nan, dtype=np.float32)
     base, base_rows = None, 0
     if getattr(emotion_model, "baseline", "none") == "median":
-        from ..emotion import feature_baseline
+        from ..emotion import person_baseline
 
-        # one tracked person per video: their neutral is the median of their face frames
+        # one tracked person per video: their neutral is estimated from their face frames
         face_rows = feats[found_a]
         face_rows = face_rows[np.all(np.isfinite(face_rows), axis=1)]
         if baseline_frames > 0:
             face_rows = face_rows[:baseline_frames]
-        base, base_rows = feature_baseline(face_rows), int(face_rows.shape[0])
+        base = person_baseline(face_rows, baseline_estimator, bandwidth=baseline_bandwidth)
+        base_rows = int(face_rows.shape[0])
     kw = {} if base is None else {"baseline": base}
     level[found_a] = np.asarray(emotion_model.predict(feats[found_a], list(names), **kw),
                                 dtype=np.float32)

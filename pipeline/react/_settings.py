@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from ..errors import ConfigError
+from ..emotion._data import NEUTRAL_ESTIMATORS
 from ..settings import Settings
 
 __all__ = ["FACE_MODES", "PERSON_RULES", "SMOOTHERS", "ReactSettings"]
@@ -42,7 +43,12 @@ class ReactSettings(Settings):
     annotate : bool
         Write ``annotated.mp4``.
     baseline_frames : int
-        Face frames the person's neutral is the median of (0 = all; a ``median`` model only).
+        Face frames the person's neutral is estimated from (0 = all; a ``median`` model only).
+    baseline_estimator : {"mode", "median"}
+        How (:func:`emoreact.pipeline.emotion.person_baseline`): the densest point of the
+        person's features near their median, or the median.
+    baseline_bandwidth : float
+        The mode's kernel sd, robust sd of the person's features (> 0, <= 100).
     neutral_min_frames : int
         XIN-REN's neutral face needs at least this many frames in the neutral band.
     redetect_every, redetect_factor, window, size_ratio, max_shift, max_jump, min_face,
@@ -88,6 +94,8 @@ class ReactSettings(Settings):
     max_frames: int = 0
     annotate: bool = True
     baseline_frames: int = 0
+    baseline_estimator: str = "mode"
+    baseline_bandwidth: float = 2.0
     neutral_min_frames: int = 5
     redetect_every: int = 25
     redetect_factor: float = 1.5
@@ -124,6 +132,8 @@ class ReactSettings(Settings):
                           what="--max-frames ([react] max_frames)")
         self.check_number("baseline_frames", 0, integer=True,
                           what="[react] baseline_frames / --baseline-frames")
+        self.check_choice("baseline_estimator", NEUTRAL_ESTIMATORS)
+        self.check_number("baseline_bandwidth", 0.0, 100.0, lo_open=True)
         self.check_number("neutral_min_frames", 1, integer=True)
         self.check_number("redetect_every", 0, integer=True)
         self.check_number("window", 1, integer=True)
