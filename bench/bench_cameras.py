@@ -12,7 +12,7 @@ condition); the original is read as it is.
 
 Part A — camera conditions (:data:`CONDITIONS`): under- and over-exposure, defocus, sensor noise,
 light from one side, heavy JPEG, a monochrome camera, a mirrored and a rolled camera, half the
-resolution and a hand-held camera's sway. For each variant:
+resolution, a hand-held camera's sway and a small face in a wide HD scene. For each variant:
 
 - the product's own command with default settings, ``emoreact --quiet --out TMP react VIDEO
   --no-video`` (one core via ``taskset``): face found, trusted share, smoothed level mean / sd,
@@ -37,7 +37,7 @@ favourable test of the reading and a fair one of the person's baseline: how much
 survives when the person smiles for much of the video.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_cameras.py [--no-peers] [--only A,B]
-        [--json FILE]
+        [--conditions dark,far_hd,...] [--json FILE]
 """
 
 from __future__ import annotations
@@ -76,6 +76,7 @@ CONDITIONS = {
     "rolled": "rotated 18 degrees about the frame centre",
     "half_resolution": "200 x 150 (INTER_AREA): a ~50 px face",
     "hand_held": "480 x 360 frame, sway +-30 / +-15 px, zoom +-15 %, roll +-8 deg (periods 0.9-3.1 s)",
+    "far_hd": "1280 x 720 scene (the frame's faceless left quarter stretched behind), the frame at 0.6 x in it: a ~60 px face",
 }
 #: variant name -> (level in the bouts, share of the frames the bouts cover)
 EXPRESSIONS = {"happy_15": (4.7, 0.15), "happy_35": (4.7, 0.35), "happy_50": (4.7, 0.50),
@@ -148,6 +149,15 @@ def transform(name: str, frames: list[np.ndarray], truth: np.ndarray, fps: float
             M[:, 2] += (dx, dy)
             f = cv2.warpAffine(f, M, (480, 360), borderMode=cv2.BORDER_REPLICATE)
             pts[i] = pts[i] @ M[:, :2].T + M[:, 2]
+        elif name == "far_hd":
+            # the scene around: the frame's left quarter (wall and map, no face) stretched
+            scene = cv2.GaussianBlur(cv2.resize(fr[:, : w // 4], (1280, 720),
+                                                interpolation=cv2.INTER_LINEAR), (0, 0), 3)
+            small = cv2.resize(fr, (round(w * 0.6), round(h * 0.6)), interpolation=cv2.INTER_AREA)
+            x0, y0 = 700, 300
+            scene[y0:y0 + small.shape[0], x0:x0 + small.shape[1]] = small
+            f = scene.astype(np.float32)
+            pts[i] = (pts[i] + 0.5) * (np.array(small.shape[1::-1]) / (w, h)) - 0.5 + (x0, y0)
         elif name != "original":
             raise ValueError(name)
         out.append(np.clip(f, 0, 255).astype(np.uint8))
@@ -212,10 +222,11 @@ def react_levels(video: Path, config: Path | None) -> tuple[dict, dict | None]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def part_a(frames, fps, ref, dlib_py, tmp: Path) -> dict:
+def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str]) -> dict:
     out: dict = {}
     truth_found = ref["found"].astype(bool)
-    for name, what in CONDITIONS.items():
+    for name in conditions:
+        what = CONDITIONS[name]
         log(f"A: {name}")
         if name == "original":
             video, truth = VIDEO, ref["landmarks"]
@@ -290,12 +301,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--no-peers", action="store_true", help="emoreact only")
     ap.add_argument("--only", default="A,B", help="parts to run, comma-separated (default A,B)")
+    ap.add_argument("--conditions", default=",".join(CONDITIONS),
+                    help="part A's variants, comma-separated (default all)")
     ap.add_argument("--json", type=Path, default=None,
                     help="write the JSON here instead of bench/results/bench_cameras.json")
     args = ap.parse_args()
     parts = {p.strip().upper() for p in args.only.split(",") if p.strip()}
     if not parts or parts - {"A", "B"}:
         ap.error(f"--only takes A, B or A,B, got {args.only!r}")
+    conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
+    if not conditions or set(conditions) - set(CONDITIONS):
+        ap.error(f"--conditions takes a comma-separated subset of {','.join(CONDITIONS)}")
     report: dict = {"bench": "cameras", "video": str(VIDEO), "peers": {}}
     if not VIDEO.exists():
         report["skipped"] = f"{VIDEO} not found"
@@ -323,7 +339,7 @@ def main() -> None:
     report["frames"], report["fps"] = len(frames), fps
     with tempfile.TemporaryDirectory(prefix="bench_cameras_") as tmp:
         if "A" in parts:
-            report["cameras"] = part_a(frames, fps, ref, dlib_py, Path(tmp))
+            report["cameras"] = part_a(frames, fps, ref, dlib_py, Path(tmp), conditions)
         if "B" in parts:
             report["expression_share"] = part_b(frames, fps, ref, Path(tmp))
     report["seconds"] = round(time.perf_counter() - t0, 1)

@@ -330,7 +330,7 @@ def test_settings_refuse_bad_values_and_unknown_keys():
     # values are kept as given (an int stays an int): the stored config text does not change
     assert s.as_config()["sdm_spread"] == [0.1, 2, 0.1]
     assert set(s.build_config()) == set(FitAAMSettings.keys()) - {"algorithm", "overlay_faces"}
-    assert s.detector == aam.HaarDetector(1.05, 4, 0.2, 64.0)
+    assert s.detector == aam.HaarDetector(1.05, 4, 0.2, 40.0)
     assert s.plan_names() is None and s.replace(algorithm="sdm, poic").plan_names() == ("sdm", "poic")
 
 
@@ -629,3 +629,24 @@ def test_a_fit_in_a_large_image_reads_only_the_part_around_the_face(split, model
     cut = aam.fit_aam(model, canvas[y0:, x0:], init - [x0, y0], mirror=False)
     np.testing.assert_allclose(cut.landmarks + [x0, y0], whole.landmarks, atol=1e-3)
     assert cut.residual == pytest.approx(whole.residual, abs=1e-6)
+
+
+def test_the_default_cap_finds_a_small_face_in_a_large_frame_with_a_box_its_size(split):
+    """A face whose Haar box is under the old 64 px cap (a person leaning back, far from a 720p
+    camera) gets a box of its own size under the default cap: with 64 px the cascade could only
+    answer with a larger box, whose fit the tracker's size check then refused."""
+    from emoreact.pipeline.aam import FitAAMSettings
+
+    ds, _, _, te = split
+    canvas = np.full((720, 1280), 128, np.uint8)
+    small = cv2.resize(ds.images[te[0]], (64, 64), interpolation=cv2.INTER_AREA)
+    canvas[300:364, 600:664] = small
+    free = aam.HaarDetector(1.05, 4, 0.2, 24.0)          # the cascade down to its own window
+    boxes = free(canvas)
+    assert len(boxes) >= 1 and boxes[0, 2] < 60, boxes    # the face's own box is under 64 px
+    cap = FitAAMSettings().min_size_max_px
+    assert cap <= boxes[0, 2]
+    found = aam.HaarDetector(1.05, 4, 0.2, cap)(canvas)
+    assert len(found) >= 1 and abs(found[0, 2] - boxes[0, 2]) <= 0.1 * boxes[0, 2]
+    old = aam.HaarDetector(1.05, 4, 0.2, 64.0)(canvas)
+    assert not len(old) or old[0, 2] >= 64

@@ -135,7 +135,7 @@ class FitAAMSettings(Settings):
     scale_factor: float = 1.05
     min_neighbors: int = 4
     min_size_frac: float = 0.2
-    min_size_max_px: float = 64.0
+    min_size_max_px: float = 40.0
     algorithm: str = "auto"
     overlay_faces: int = 18
 
