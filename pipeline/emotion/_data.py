@@ -37,7 +37,7 @@ _NEEDED = ("features", "level", "subject", "split", "detected", "converged")
 #: Per-person neutral normalisation rules ("identity normalisation", ``[train] subject_baseline``):
 #: ``"none"`` feeds the raw features; ``"median"`` subtracts the person's median feature vector.
 BASELINES = ("none", "median")
-#: How react estimates the neutral of a person it meets (``[react] baseline``): ``"mode"``
+#: How react estimates the neutral of a person it meets (``[react] baseline_estimator``): ``"mode"``
 #: (:func:`feature_mode`) or ``"median"`` (:func:`feature_baseline`, the training rule).
 NEUTRAL_ESTIMATORS = ("mode", "median")
 

@@ -6,9 +6,12 @@ fit in tracking mode, the geometric features of the fitted shape and the network
 features and the level of a frame depend on that frame's landmarks only, so they are computed for
 all frames in one vectorised call after the loop — the same numbers as frame by frame, cheaper.
 A network trained with identity normalisation (``subject_baseline = "median"``) reads every frame
-relative to the tracked person's neutral: the median of their features over the video's face
+relative to the tracked person's neutral, estimated from their features over the video's face
 frames (react is an offline batch stage), or over the first ``baseline_frames`` face frames only
-(the causal variant a live robot could run: nothing after frame N shapes the baseline).
+(the causal variant a live robot could run: nothing after frame N shapes the baseline). The
+estimate is the mode of those features near their median (``baseline_estimator = "mode"``,
+:func:`~emoreact.pipeline.emotion.feature_mode`), which a long-held expression does not drag as
+it drags the median.
 
 HOAP-3 (:func:`plan_hoap3`): every scheduled gesture is the library's trajectory for exactly the
 smoothed level at its start (rebuilt from the stored via points and re-verified by RNEA, retimed
@@ -62,8 +65,8 @@ class Perception:
     seconds : float
         Wall time of the loop (decoding, detection, fitting) plus features and network.
     baseline : ndarray, shape (F,) float64, or None
-        The person's median features the network's level is relative to (a ``"median"`` model);
-        None for a ``"none"`` model.
+        The person's neutral features the network's level is relative to (a ``"median"``
+        model; estimated by ``baseline_estimator``); None for a ``"none"`` model.
     baseline_rows : int
         Face frames the baseline is estimated from (0 without one).
     novelty : ndarray, shape (n,) float32
