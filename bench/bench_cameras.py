@@ -12,7 +12,9 @@ condition); the original is read as it is.
 
 Part A — camera conditions (:data:`CONDITIONS`): under- and over-exposure, defocus, sensor noise,
 light from one side, heavy JPEG, a monochrome camera, a mirrored and a rolled camera, half the
-resolution, a hand-held camera's sway and a small face in a wide HD scene. For each variant:
+resolution, a hand-held camera's sway, a small face in a wide HD scene, and a hand-like occluder
+over the mouth and then an eye (there the truth is the face under it, and the JSON adds the
+trusted share inside the occluded frames). For each variant:
 
 - the product's own command with default settings, ``emoreact --quiet --out TMP react VIDEO
   --no-video`` (one core via ``taskset``): face found, trusted share, smoothed level mean / sd,
@@ -77,7 +79,10 @@ CONDITIONS = {
     "half_resolution": "200 x 150 (INTER_AREA): a ~50 px face",
     "hand_held": "480 x 360 frame, sway +-30 / +-15 px, zoom +-15 %, roll +-8 deg (periods 0.9-3.1 s)",
     "far_hd": "1280 x 720 scene (the frame's faceless left quarter stretched behind), the frame at 0.6 x in it: a ~60 px face",
+    "occluded": "a skin-coloured ellipse over the mouth (frames 300-349) and over one eye (700-749), as a hand",
 }
+#: the occluded variant's (first, stop, region) windows
+OCCLUSIONS = ((300, 350, "mouth"), (700, 750, "eye"))
 #: variant name -> (level in the bouts, share of the frames the bouts cover)
 EXPRESSIONS = {"happy_15": (4.7, 0.15), "happy_35": (4.7, 0.35), "happy_50": (4.7, 0.50),
                "happy_60": (4.7, 0.60), "sad_35": (1.3, 0.35), "sad_50": (1.3, 0.50)}
@@ -158,6 +163,15 @@ def transform(name: str, frames: list[np.ndarray], truth: np.ndarray, fps: float
             scene[y0:y0 + small.shape[0], x0:x0 + small.shape[1]] = small
             f = scene.astype(np.float32)
             pts[i] = (pts[i] + 0.5) * (np.array(small.shape[1::-1]) / (w, h)) - 0.5 + (x0, y0)
+        elif name == "occluded":
+            f = fr.copy()
+            for a, b, region in OCCLUSIONS:
+                if a <= i < b and np.isfinite(pts[i]).all():
+                    c = pts[i][48:68].mean(axis=0) if region == "mouth" else pts[i][36:42].mean(axis=0)
+                    axes = (40, 22) if region == "mouth" else (22, 16)
+                    cv2.ellipse(f, (int(c[0]), int(c[1]) + (5 if region == "mouth" else 0)), axes, 0, 0, 360,
+                                (120, 150, 200), -1)
+            f = f.astype(np.float32)
         elif name != "original":
             raise ValueError(name)
         out.append(np.clip(f, 0, 255).astype(np.uint8))
@@ -248,6 +262,12 @@ def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str]) -> dict:
                 "gestures": s["gestures"], "gesture_kinds": s["gesture_kinds"],
                 "perception_fps": s["perception_fps"], "end_to_end_fps": s["end_to_end_fps"],
                 "nme": nme_stats(arr["landmarks"], truth, found & truth_found)}
+            if name == "occluded":
+                tr = arr["trusted"].astype(bool)
+                row["emoreact"]["trusted_while_occluded"] = {
+                    region: r4(tr[a:b].mean()) for a, b, region in OCCLUSIONS}
+                row["emoreact"]["face_found_while_occluded"] = {
+                    region: r4(found[a:b].mean()) for a, b, region in OCCLUSIONS}
         if name == "original":
             row["dlib"] = {"face_found": r4(truth_found.mean()), "nme": "0 by construction (dlib's points are the truth)"}
         elif dlib_py is not None:

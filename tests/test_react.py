@@ -692,3 +692,65 @@ def test_untrusted_frames_play_a_gesture_on_but_never_start_one():
     assert (s.gesture[g.stop:] == -1).all()
     with pytest.raises(InputError, match="trusted"):
         schedule_reactions(lv, np.ones(n, bool), FPS, seed_law, trusted=trusted[:5])
+
+
+class _ResidualTracker(_StillTracker):
+    """The same face, with a given fit residual per frame."""
+
+    def __init__(self, residuals):
+        self.residuals, self.i = list(residuals), 0
+
+    def update(self, gray):
+        from types import SimpleNamespace
+
+        r, self.i = self.residuals[self.i], self.i + 1
+        return SimpleNamespace(landmarks=np.zeros((68, 2), np.float32), residual=float(r),
+                               converged=True, iterations=3)
+
+
+def test_a_fit_far_worse_than_the_faces_own_is_untrusted():
+    """The occlusion gate: a hand over the mouth roughly doubles the fit residual, and the level
+    read from points fitted to the hand is not the face's; the face stays found."""
+    from emoreact.pipeline.react import Frame, fit_outliers, perceive
+
+    n = 100
+    res = np.full(n, 0.30)
+    res[::7] = 0.5              # ordinary spread (1.67 x the median) stays trusted
+    res[40:50] = 0.75           # covered: 2.5 x
+    res[70] = 0.95              # above lost_residual: no face at all
+    feats = np.array([0.0, 1.0, -2.0]) + np.zeros((n, 3))
+    frames = [Frame(i, i / FPS, np.zeros((8, 8, 3), np.uint8)) for i in range(n)]
+
+    def run(ratio, **kw):
+        return perceive(frames, _ResidualTracker(res), _toy_model(), lost_residual=0.9,
+                        features_fn=lambda lm: (feats, ["f0", "f1", "f2"]),
+                        max_residual_ratio=ratio, **kw)
+
+    p = run(2.0)
+    assert p.residual_median == pytest.approx(0.30) and p.max_residual_ratio == 2.0
+    assert p.face_found[40:50].all() and not p.trusted[40:50].any()
+    assert not p.face_found[70] and not p.trusted[70]
+    others = np.setdiff1d(np.arange(n), np.r_[40:50, 70])
+    assert p.trusted[others].all()
+    assert run(0.0).trusted[40:50].all()                  # gate off
+    assert run(3.0).trusted[40:50].all()                  # 2.5 x passes a 3 x gate
+    # causal: the median of the first N face frames, like the baseline
+    causal = run(2.0, baseline_frames=5)
+    assert causal.residual_median == pytest.approx(np.median(res[:5]))
+    # the person's neutral leaves the covered frames out (their points sit on the hand)
+    from emoreact.pipeline.emotion import person_baseline
+
+    moved = feats + np.random.default_rng(1).normal(0, 0.1, (n, 3))
+    moved[40:50] += 5.0
+    pm = perceive(frames, _ResidualTracker(res), _toy_model("median"), lost_residual=0.9,
+                  features_fn=lambda lm: (moved, ["f0", "f1", "f2"]), max_residual_ratio=2.0)
+    np.testing.assert_allclose(pm.baseline, person_baseline(moved[others].astype(np.float32), "mode"))
+    assert pm.baseline_rows == others.size
+    # the function itself
+    ff = np.ones(4, bool)
+    np.testing.assert_array_equal(fit_outliers(np.array([1.0, 2.1, np.nan, 3.0]), ff, 2.0, 1.0),
+                                  [False, True, False, True])
+    assert not fit_outliers(np.array([5.0]), np.array([False]), 2.0, 1.0).any()
+    assert not fit_outliers(np.array([5.0]), np.array([True]), 2.0, float("nan")).any()
+    with pytest.raises(ConfigError, match="max_residual_ratio"):
+        ReactSettings(max_residual_ratio=-1.0).validate()

@@ -11,7 +11,8 @@ Its parts (pure functions and small classes over numpy arrays):
 * smoothing — :func:`smooth_level` (:func:`kalman_level`, :func:`exponential_level`);
 * scheduling — :func:`schedule_reactions` → :class:`ReactionSchedule` of :class:`Gesture`;
 * the chain — :func:`perceive` (Haar + AAM tracking + features + network per frame, and the
-  out-of-range gate :func:`novelty_score` / :func:`trusted_frames`),
+  out-of-range gate :func:`novelty_score` / :func:`trusted_frames` and the occlusion gate
+  :func:`fit_outliers`),
   :func:`gesture_law` and :func:`plan_hoap3` (the verified HOAP-3 joint plan),
   :func:`imitate_face` (the XIN-REN servo series);
 * the optional readings — with a classifier, :class:`ExpressionCrops` (the loop's ``on_face``
@@ -40,8 +41,8 @@ from ._reaction import Reaction, check_gestures, react_video, reaction_folder
 from ._settings import FACE_MODES, PERSON_RULES, SMOOTHERS, ReactSettings
 from ._outputs import plot_level, write_frames_csv
 from ._record import frame_columns, reaction_arrays
-from ._run import (HoapPlan, Perception, gesture_law, landmark_boxes, novelty_score, perceive,
-                   plan_hoap3, trusted_frames)
+from ._run import (HoapPlan, Perception, fit_outliers, gesture_law, landmark_boxes, novelty_score,
+                   perceive, plan_hoap3, trusted_frames)
 from ._schedule import Gesture, ReactionSchedule, schedule_reactions
 from ._track import GuardedTracker
 from ._smooth import exponential_level, kalman_level, smooth_level
@@ -60,6 +61,6 @@ __all__ = [
     "Gesture", "ReactionSchedule", "schedule_reactions",
     "PANEL_WIDTH", "VideoSink", "annotate_frame", "arm_points", "stick_figure",
     "plot_level", "write_frames_csv",
-    "GuardedTracker", "Perception", "perceive", "landmark_boxes", "novelty_score", "trusted_frames", "HoapPlan", "gesture_law", "plan_hoap3",
+    "GuardedTracker", "Perception", "perceive", "landmark_boxes", "novelty_score", "trusted_frames", "fit_outliers", "HoapPlan", "gesture_law", "plan_hoap3",
     "XinrenPlan", "imitate_face", "neutral_face", "reaction_arrays", "frame_columns",
 ]

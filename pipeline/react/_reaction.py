@@ -260,6 +260,8 @@ class Reaction:
                       "n_frames": n, "width": info.width, "height": info.height,
                       "neutral_band": list(self.band),
                       "lost_residual": float(self.settings.lost_residual),
+                      "max_residual_ratio": float(per.max_residual_ratio),
+                      "residual_median": float(per.residual_median),
                       "perception_seconds": per.seconds,
                       "perception_fps": n / per.seconds if per.seconds > 0 else math.nan,
                       "plan_seconds": self.plan_seconds,
@@ -472,7 +474,9 @@ def react_video(video: str | Path | VideoInfo, *, models: ReactionModels,
                        features_fn=shape_features, baseline_frames=int(s.baseline_frames),
                        baseline_estimator=s.baseline_estimator,
                        baseline_bandwidth=float(s.baseline_bandwidth),
-                       max_novelty=float(s.max_novelty), on_face=crops, on_image=body_pose)
+                       max_novelty=float(s.max_novelty),
+                       max_residual_ratio=float(s.max_residual_ratio), on_face=crops,
+                       on_image=body_pose)
     expression = None
     if crops is not None:
         t_cls = time.perf_counter()

@@ -33,7 +33,8 @@ from ..errors import NoFaceError
 from ._frames import Frame
 from ._schedule import ReactionSchedule
 
-__all__ = ["Perception", "perceive", "face_perception", "novelty_score", "trusted_frames", "HoapPlan", "plan_hoap3", "gesture_law", "landmark_boxes"]
+__all__ = ["Perception", "perceive", "face_perception", "novelty_score", "trusted_frames",
+           "fit_outliers", "HoapPlan", "plan_hoap3", "gesture_law", "landmark_boxes"]
 
 
 @dataclass
@@ -73,10 +74,15 @@ class Perception:
         Input-novelty score ``max_i |z_i|`` of the network's standardised inputs (training-split
         standard deviations, :meth:`EmotionModel.standardised`); NaN where no face.
     trusted : ndarray, shape (n,) bool
-        A face frame whose novelty is within ``max_novelty`` (all face frames when gating is
-        off): only these frames' levels reach the smoother and the scheduler.
+        A face frame whose novelty is within ``max_novelty`` and whose fit residual is within
+        ``max_residual_ratio`` times the face's median residual (each gate off at 0): only these
+        frames' levels reach the smoother and the scheduler.
     max_novelty : float
-        The gate used (0 = off).
+        The novelty gate used (0 = off).
+    max_residual_ratio : float
+        The residual gate used (0 = off; :func:`fit_outliers`).
+    residual_median : float
+        The face's median fit residual the residual gate is relative to (NaN without faces).
     fits_rejected : int
         Fits the tracker's plausibility checks refused (0 for a tracker without checks).
     """
@@ -99,6 +105,8 @@ class Perception:
     trusted: np.ndarray | None = None
     max_novelty: float = 0.0
     fits_rejected: int = 0
+    max_residual_ratio: float = 0.0
+    residual_median: float = float("nan")
 
     def __post_init__(self) -> None:
         n = self.time.shape[0]
@@ -149,6 +157,26 @@ def novelty_score(z: np.ndarray) -> np.ndarray:
     return out
 
 
+def fit_outliers(residual: np.ndarray, face_found: np.ndarray, max_ratio: float,
+                 reference: float) -> np.ndarray:
+    """Face frames whose fit explains the face far worse than its typical frame does.
+
+    The texture residual of a tracked fit stays within a narrow band of its own median while the
+    face is in view: on cap12 and its camera variants (``bench/bench_cameras.py``) the 99th
+    percentile is 1.66-1.71 times the median. A hand over the mouth or an eye raises it to
+    2.3-2.6 times. The points are then fitted to the hand, and the level read from them is not
+    the face's. So a face frame above ``max_ratio`` times ``reference`` (the face's median
+    residual) is an outlier. Returns ``(n,)`` bool, all False when ``max_ratio`` is 0 or
+    ``reference`` is not finite.
+    """
+    ff = np.asarray(face_found, dtype=bool)
+    if not (max_ratio > 0 and np.isfinite(reference)):
+        return np.zeros(ff.shape, dtype=bool)
+    r = np.asarray(residual, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return ff & (r > max_ratio * reference)
+
+
 def trusted_frames(novelty: np.ndarray, face_found: np.ndarray, max_novelty: float) -> np.ndarray:
     """Face frames whose novelty is at most ``max_novelty`` (every face frame when it is 0)."""
     ff = np.asarray(face_found, dtype=bool)
@@ -163,6 +191,7 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
              features_fn: Callable, on_frame: Callable[[int], None] | None = None,
              baseline_frames: int = 0, baseline_estimator: str = "mode",
              baseline_bandwidth: float = 2.0, max_novelty: float = 0.0,
+             max_residual_ratio: float = 0.0,
              on_face: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
              on_image: Callable[[int, np.ndarray, np.ndarray | None], None] | None = None
              ) -> Perception:
@@ -186,7 +215,8 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
         Called with the frame index after each frame (progress).
     baseline_frames : int
         For a ``"median"`` model: 0 = the person's baseline is estimated from all the video's
-        face frames; N > 0 = from the first N face frames only (causal). Ignored otherwise.
+        face frames; N > 0 = from the first N face frames only (causal). Frames the occlusion
+        gate flags are left out. Ignored otherwise.
     baseline_estimator : {"mode", "median"}
         How the person's neutral is estimated from those frames
         (:func:`emoreact.pipeline.emotion.person_baseline`): the densest point of their features
@@ -198,6 +228,10 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
         frame above it is untrusted (its level is not smoothed nor acted on; the face still
         counts for tracking and imitation). 0 = no gating. An ``emotion_model`` without
         ``standardised`` gets no score (NaN) and no gating.
+    max_residual_ratio : float
+        Occlusion gate (:func:`fit_outliers`): a face frame whose fit residual exceeds this many
+        times the face's median residual (over the same face frames as the baseline) is
+        untrusted too. 0 = no gating.
     on_face : callable, optional
         Called on each face frame as ``on_face(face_id, frame, gray, landmarks)`` — face id 0,
         the frame's position, its grey image (H, W) uint8 and the stored landmarks (68, 2)
@@ -258,7 +292,8 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
     return face_perception(times, lms, res, conv, found, det, iters, n_points, emotion_model,
                            features_fn=features_fn, baseline_frames=baseline_frames,
                            baseline_estimator=baseline_estimator,
-                           baseline_bandwidth=baseline_bandwidth, max_novelty=max_novelty, t0=t0,
+                           baseline_bandwidth=baseline_bandwidth, max_novelty=max_novelty,
+                           max_residual_ratio=max_residual_ratio, t0=t0,
                            fits_rejected=int(getattr(tracker, "rejected", 0)))
 
 
@@ -266,7 +301,7 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
                     iters: list, n_points: int | None, emotion_model, *, features_fn: Callable,
                     baseline_frames: int, max_novelty: float, t0: float,
                     baseline_estimator: str = "mode", baseline_bandwidth: float = 2.0,
-                    fits_rejected: int = 0) -> Perception:
+                    max_residual_ratio: float = 0.0, fits_rejected: int = 0) -> Perception:
     """One face's :class:`Perception` from its per-frame fit records (n frames, at least one a
     face frame): landmarks, features and the network's level of every face frame, in one call.
 
@@ -280,8 +315,9 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
     n_points : int or None
         Landmarks per shape (None: 68).
     emotion_model, features_fn, baseline_frames, max_novelty, baseline_estimator,
-    baseline_bandwidth
-        As :func:`perceive` (the baseline is this face's own: one person).
+    baseline_bandwidth, max_residual_ratio
+        As :func:`perceive` (the baseline and the median residual are this face's own: one
+        person).
     t0 : float
         ``time.perf_counter()`` at the loop's start (``seconds`` runs to the end of this call).
     fits_rejected : int
@@ -296,12 +332,21 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
     feats, names = features_fn(landmarks)
     feats = np.asarray(feats, dtype=np.float32)
     level = np.full(n, np.nan, dtype=np.float32)
+    residual = np.asarray(res, dtype=np.float32)
+    # the occlusion gate's reference: the median residual over the first baseline_frames face
+    # frames (all of them at 0), like the baseline's
+    ref_rows = np.flatnonzero(found_a & np.isfinite(residual))
+    if baseline_frames > 0:
+        ref_rows = ref_rows[:baseline_frames]
+    res_median = float(np.median(residual[ref_rows])) if ref_rows.size else float("nan")
+    occluded = fit_outliers(residual, found_a, float(max_residual_ratio), res_median)
     base, base_rows = None, 0
     if getattr(emotion_model, "baseline", "none") == "median":
         from ..emotion import person_baseline
 
-        # one tracked person per video: their neutral is estimated from their face frames
-        face_rows = feats[found_a]
+        # one tracked person per video: their neutral is estimated from their face frames,
+        # leaving out those whose points sit on something covering the face
+        face_rows = feats[found_a & ~occluded]
         face_rows = face_rows[np.all(np.isfinite(face_rows), axis=1)]
         if baseline_frames > 0:
             face_rows = face_rows[:baseline_frames]
@@ -315,16 +360,17 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
         # the inputs exactly as the network sees them (same baseline, same x_mean / x_std)
         z = emotion_model.standardised(feats[found_a], list(names), **kw)
         novelty[found_a] = novelty_score(z).astype(np.float32)
-    trusted = trusted_frames(novelty, found_a, float(max_novelty))
+    trusted = trusted_frames(novelty, found_a, float(max_novelty)) & ~occluded
     seconds = time.perf_counter() - t0
     return Perception(time=np.asarray(times, dtype=np.float64), landmarks=landmarks,
-                      box=landmark_boxes(landmarks), residual=np.asarray(res, dtype=np.float32),
+                      box=landmark_boxes(landmarks), residual=residual,
                       converged=np.asarray(conv, dtype=bool), face_found=found_a,
                       detected=np.asarray(det, dtype=bool),
                       iterations=np.asarray(iters, dtype=np.int32), features=feats,
                       feature_names=list(names), raw_level=level, seconds=seconds,
                       baseline=base, baseline_rows=base_rows, novelty=novelty, trusted=trusted,
-                      max_novelty=float(max_novelty), fits_rejected=int(fits_rejected))
+                      max_novelty=float(max_novelty), fits_rejected=int(fits_rejected),
+                      max_residual_ratio=float(max_residual_ratio), residual_median=res_median)
 
 
 # ------------------------------------------------------------------------------------- HOAP-3

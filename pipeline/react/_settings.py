@@ -56,6 +56,9 @@ class ReactSettings(Settings):
         Tracking (:class:`GuardedTracker`).
     max_novelty : float
         Out-of-range gate on the network's standardised inputs, training sd (0 = off).
+    max_residual_ratio : float
+        Occlusion gate: a face frame whose fit residual is above this many times the face's
+        median residual is untrusted (0 = off, <= 100; :func:`~emoreact.pipeline.react.fit_outliers`).
     onset_s : float
         A gesture starts after this long a run of trusted frames calling for it, s.
     faces : {"largest", "all"}
@@ -108,6 +111,7 @@ class ReactSettings(Settings):
     crop: float = 1.0
     search: float = 0.25
     max_novelty: float = 4.0
+    max_residual_ratio: float = 2.0
     onset_s: float = 0.2
     faces: str = "largest"
     person: str = "largest"
@@ -141,6 +145,8 @@ class ReactSettings(Settings):
         self.check_number("crop", 0.0)
         self.check_number("search", 0.0)
         self.check_number("max_novelty", 0.0, what="[react] max_novelty / --max-novelty (0 = off)")
+        self.check_number("max_residual_ratio", 0.0, 100.0,
+                          what="[react] max_residual_ratio (0 = off)")
         self.check_number("onset_s", 0.0, what="[react] onset_s (seconds)")
         self.check_flag("annotate")
         # a folder of images played at 1e-300 fps would last longer than the universe
