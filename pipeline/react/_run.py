@@ -162,8 +162,9 @@ def fit_outliers(residual: np.ndarray, face_found: np.ndarray, max_ratio: float,
     """Face frames whose fit explains the face far worse than its typical frame does.
 
     The texture residual of a tracked fit stays within a narrow band of its own median while the
-    face is in view: on cap12 and its camera variants (``bench/bench_cameras.py``) the 99th
-    percentile is 1.66-1.71 times the median. A hand over the mouth or an eye raises it to
+    face is in view: on cap12 and its 720p variant (``bench/bench_cameras.py``) the 99th
+    percentile is 1.66-1.71 times the median, and no other camera variant there has a frame
+    above 2 times. A hand over the mouth or an eye raises it to
     2.3-2.6 times. The points are then fitted to the hand, and the level read from them is not
     the face's. So a face frame above ``max_ratio`` times ``reference`` (the face's median
     residual) is an outlier. Returns ``(n,)`` bool, all False when ``max_ratio`` is 0 or
