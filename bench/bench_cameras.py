@@ -51,6 +51,7 @@ import shutil
 import sys
 import tempfile
 import time
+import zlib
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -94,18 +95,10 @@ def log(msg: str) -> None:
 
 
 def read_video(path: Path) -> tuple[list[np.ndarray], float]:
-    import cv2
+    """Every frame (BGR uint8) as react decodes it, and the frame rate."""
+    from emoreact.pipeline.react import iter_frames, probe_video
 
-    cap = cv2.VideoCapture(str(path))
-    fps = float(cap.get(cv2.CAP_PROP_FPS)) or 25.0
-    frames = []
-    while True:
-        ok, img = cap.read()
-        if not ok:
-            break
-        frames.append(img)
-    cap.release()
-    return frames, fps
+    return [fr.image for fr in iter_frames(path)], probe_video(path).fps
 
 
 def transform(name: str, frames: list[np.ndarray], truth: np.ndarray, fps: float
@@ -113,9 +106,10 @@ def transform(name: str, frames: list[np.ndarray], truth: np.ndarray, fps: float
     """The variant ``name`` of ``frames`` (BGR uint8) and its truth ``(n, 68, 2)`` px."""
     import cv2
 
-    from emoreact.pipeline.faces._shape import mirror_points
+    from emoreact.pipeline.augment import mirror_face
 
-    rng = np.random.default_rng(sorted(CONDITIONS).index(name))
+    # each variant's own stream: adding a condition does not change another's noise
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
     h, w = frames[0].shape[:2]
     out, pts = [], truth.astype(np.float64).copy()
     ramp = np.linspace(0.35, 1.25, w, dtype=np.float32)[None, :, None]
@@ -136,9 +130,10 @@ def transform(name: str, frames: list[np.ndarray], truth: np.ndarray, fps: float
         elif name == "monochrome":
             f = cv2.cvtColor(cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
         elif name == "mirrored":
-            f = f[:, ::-1]
             if np.isfinite(pts[i]).all():
-                pts[i] = mirror_points(pts[i], w)
+                f, pts[i] = mirror_face(f, pts[i])
+            else:
+                f = f[:, ::-1]
         elif name == "rolled":
             M = cv2.getRotationMatrix2D((w / 2.0, h / 2.0), 18.0, 1.0)
             f = cv2.warpAffine(f, M, (w, h), borderMode=cv2.BORDER_REPLICATE)
