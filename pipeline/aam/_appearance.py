@@ -197,7 +197,8 @@ class HOGFeatures(FeatureImage):
         hist = cv2.GaussianBlur(votes.reshape(h, w, self.bins), (k, k), self.cell,
                                 borderType=cv2.BORDER_REPLICATE).reshape(h, w, self.bins)
         flat = hist.reshape(-1, self.bins)
-        energy = cv2.reduce(flat * flat, 1, cv2.REDUCE_SUM).reshape(h, w)
+        np.multiply(flat, flat, out=votes)            # the votes' buffer is free again
+        energy = cv2.reduce(votes, 1, cv2.REDUCE_SUM).reshape(h, w)
         # block normalisation over a (2k-1)² square around each pixel, as HOG's blocks; a
         # separable FIR filter rather than cv2.boxFilter, whose running sums are restarted per
         # thread stripe and so round differently with the machine's load (not reproducible)
@@ -206,7 +207,10 @@ class HOGFeatures(FeatureImage):
         np.sqrt(energy, out=energy)
         energy += np.float32(self.eps)
         np.reciprocal(energy, out=energy)
-        return cv2.multiply(hist, cv2.merge([energy] * self.bins))
+        # in place and broadcast: the same products as cv2.multiply with an 8-channel merge of
+        # the energy, without making that copy (HOG of a 140 px view ~0.95 -> 0.6 ms)
+        np.multiply(hist, energy[..., None], out=hist)
+        return hist
 
 
 @lru_cache(maxsize=8)
