@@ -530,14 +530,16 @@ def _attr(v):
     return v
 
 
-def run_react(video: Path, config: Path | None = None) -> tuple[dict, Path | None, str]:
-    """The product's command with default settings (or ``--config config`` over them); (info,
-    reaction.h5 in a temp dir, tmp)."""
+def run_react(video: Path, config: Path | None = None, args: tuple[str, ...] = ()
+              ) -> tuple[dict, Path | None, str]:
+    """The product's command with default settings (or ``--config config`` over them, and
+    ``args`` after ``react VIDEO``, e.g. ``("--model", path)``); (info, reaction.h5 in a temp
+    dir, tmp)."""
     exe = Path(sys.executable).parent / "emoreact"
     cmd = [str(exe)] if exe.exists() else [shutil.which("emoreact") or "emoreact"]
     tmp = tempfile.mkdtemp(prefix="bench_real_faces_react_")
     cmd += ["--quiet", *(["--config", str(config)] if config else []), "--out", tmp,
-            "react", str(video), "--no-video"]
+            "react", str(video), "--no-video", *args]
     if shutil.which("taskset"):
         cmd = ["taskset", "-c", "0", *cmd]
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}

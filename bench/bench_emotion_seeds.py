@@ -1,0 +1,193 @@
+"""How much of ``emoreact react``'s reading of a real talker is the emotion network's training seed:
+the shipped network's recipe trained with seeds 0..K-1, each reacting to the real test video and
+to the synthetic video; prints one JSON object (also written to
+``bench/results/bench_emotion_seeds.json``).
+
+The shipped ``model.h5`` is one draw: ``emoreact train`` with the default seed on the default
+synthetic features. Differential Evolution from another seed gives a network that is as good on
+the synthetic data (held-out MAE, synthetic-video MAE) but may read a real person differently, so
+a gesture count on one real video measured with one network says little about the next network,
+or about a change to the training data. This bench measures the spread, and with ``--set`` it
+measures a candidate change over the same seeds (compare the means, not one seed's count).
+
+Steps, each the product's own command in a scratch folder (single-threaded BLAS):
+
+1. ``emoreact [--config OVERLAY] prepare`` and ``fit-aam`` (the shipped recipe's synthetic data and
+   features; ``--set SECTION.KEY=VALUE`` goes into OVERLAY), ``prepare video`` (the synthetic
+   video with its true levels);
+2. for each seed k: ``emoreact --seed k train`` on those features: held-out (test split) MAE;
+3. for each seed: ``react`` of the real video with ``--model`` (the shipped real-face AAM, default
+   settings): trusted share, smoothed level mean / sd, gestures; and ``react`` of the synthetic
+   video with ``--aam`` (the synthetic-built AAM) and ``--model``: MAE of the smoothed level
+   against the truth and its gestures.
+
+A seed's network differs from the shipped one only by its draw, so the real video's gestures over
+the seeds are the honest figure for "how often does the robot react to this neutral talker".
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_emotion_seeds.py [--seeds 6]
+        [--set prepare.speech_max=0.2 ...] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from _peers import RESULTS  # noqa: E402
+from bench_real_faces import VIDEO, r4, reaction_summary, run_react  # noqa: E402
+
+REPO = HERE.parent
+
+
+def log(msg: str) -> None:
+    print(f"[bench_emotion_seeds {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def emoreact(out: Path, *args: str, config: Path | None = None, seed: int | None = None) -> None:
+    """Run one product command; raise with its last error line when it fails."""
+    exe = Path(sys.executable).parent / "emoreact"
+    cmd = [str(exe) if exe.exists() else "emoreact", "--quiet"]
+    cmd += [*(["--config", str(config)] if config else []), *(["--seed", str(seed)] if seed is not None else [])]
+    cmd += ["--out", str(out), *args]
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO)
+    if r.returncode:
+        lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()] or [f"exit {r.returncode}"]
+        raise SystemExit(f"bench_emotion_seeds: `emoreact {' '.join(args)}` failed: {lines[-1]}")
+
+
+def overlay(sets: list[str]) -> dict:
+    """``SECTION.KEY=VALUE`` (TOML values) -> ``{section: {key: value}}``."""
+    out: dict = {}
+    for item in sets:
+        key, _, value = item.partition("=")
+        section, _, name = key.partition(".")
+        if not (section and name and value):
+            raise SystemExit(f"bench_emotion_seeds: --set wants SECTION.KEY=VALUE, got {item!r}")
+        out.setdefault(section, {})[name] = tomllib.loads(f"v = {value}")["v"]
+    return out
+
+
+def write_overlay(path: Path, cfg: dict) -> None:
+    lines = []
+    for section, keys in cfg.items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in keys.items()]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def synthetic_summary(h5: Path) -> dict:
+    import h5py
+
+    with h5py.File(h5, "r") as f:
+        kinds = [k.decode() if isinstance(k, bytes) else str(k) for k in f["gestures/kind"][()]]
+        mae = f.attrs.get("truth_mae_smoothed")
+        trusted = np.asarray(f["trusted"][()], bool)[np.asarray(f["face_found"][()], bool)]
+    return {"mae_vs_truth": r4(float(mae)) if mae is not None else None,
+            "trusted_of_face_frames": r4(trusted.mean()) if trusted.size else None,
+            "gestures": len(kinds), "gesture_kinds": kinds}
+
+
+def spread(values: list[float | int | None]) -> dict:
+    v = np.array([x for x in values if x is not None], dtype=np.float64)
+    if not v.size:
+        return {}
+    return {"mean": r4(v.mean()), "sd": r4(v.std()), "min": r4(v.min()), "max": r4(v.max())}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=6, help="train seeds 0..N-1 (default 6)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a config key for the data, the features and the training "
+                         "(TOML value), e.g. prepare.speech_max=0.2; repeatable")
+    ap.add_argument("--json", type=Path, default=RESULTS / "bench_emotion_seeds.json")
+    args = ap.parse_args()
+    if args.seeds < 1:
+        raise SystemExit("bench_emotion_seeds: --seeds must be at least 1")
+    if not VIDEO.exists():
+        raise SystemExit(f"bench_emotion_seeds: {VIDEO} not found (the real test video)")
+    t0 = time.perf_counter()
+    cfg = overlay(args.set)
+    work = Path(tempfile.mkdtemp(prefix="bench_emotion_seeds_"))
+    report: dict = {"bench": "bench_emotion_seeds", "video": str(VIDEO), "seeds": args.seeds,
+                    "overrides": cfg, "per_seed": []}
+    try:
+        conf = None
+        if cfg:
+            conf = work / "overlay.toml"
+            write_overlay(conf, cfg)
+        data = work / "data"
+        log("prepare, fit-aam, prepare video")
+        emoreact(data, "prepare", config=conf)
+        emoreact(data, "fit-aam", config=conf)
+        synthetic = data / "synthetic_video.mp4"
+        emoreact(data, "prepare", "video", str(synthetic), config=conf)
+        for k in range(args.seeds):
+            run = work / f"seed{k}"
+            run.mkdir()
+            os.symlink(data / "features.h5", run / "features.h5")
+            emoreact(run, "train", config=conf, seed=k)
+            import h5py
+
+            with h5py.File(run / "model.h5", "r") as f:
+                metrics = json.loads(str(f.attrs["metrics"]).removeprefix("json:"))
+            row: dict = {"seed": k, "held_out_mae": r4(metrics["test"]["mae"])}
+            info, h5, tmp = run_react(VIDEO, conf, ("--model", str(run / "model.h5")))
+            if h5 is None:
+                raise SystemExit(f"bench_emotion_seeds: react failed for seed {k}: {info.get('error')}")
+            real = reaction_summary(h5, info["wall_s"], None)
+            row["real_video"] = {key: real[key] for key in (
+                "trusted_of_face_frames", "smoothed_level_mean", "smoothed_level_sd", "gestures",
+                "gesture_kinds")}
+            shutil.rmtree(tmp, ignore_errors=True)
+            info, h5, tmp = run_react(synthetic, conf, ("--aam", str(data / "aam.h5"),
+                                                        "--model", str(run / "model.h5")))
+            if h5 is None:
+                raise SystemExit(f"bench_emotion_seeds: react of the synthetic video failed for "
+                                 f"seed {k}: {info.get('error')}")
+            row["synthetic_video"] = synthetic_summary(h5)
+            shutil.rmtree(tmp, ignore_errors=True)
+            log(f"seed {k}: held-out MAE {row['held_out_mae']}, real video "
+                f"{row['real_video']['gestures']} gestures {row['real_video']['gesture_kinds']}, "
+                f"synthetic MAE {row['synthetic_video']['mae_vs_truth']}")
+            report["per_seed"].append(row)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    rows = report["per_seed"]
+    kinds = [r["real_video"]["gesture_kinds"] for r in rows]
+    report["summary"] = {
+        "held_out_mae": spread([r["held_out_mae"] for r in rows]),
+        "real_video_gestures": spread([r["real_video"]["gestures"] for r in rows]),
+        "real_video_sad_gestures": spread([k.count("sad") for k in kinds]),
+        "real_video_happy_gestures": spread([k.count("happy") for k in kinds]),
+        "real_video_level_mean": spread([r["real_video"]["smoothed_level_mean"] for r in rows]),
+        "real_video_level_sd": spread([r["real_video"]["smoothed_level_sd"] for r in rows]),
+        "real_video_trusted": spread([r["real_video"]["trusted_of_face_frames"] for r in rows]),
+        "synthetic_video_mae": spread([r["synthetic_video"]["mae_vs_truth"] for r in rows]),
+        "synthetic_video_gestures": spread([r["synthetic_video"]["gestures"] for r in rows]),
+    }
+    report["seconds"] = round(time.perf_counter() - t0, 1)
+    text = json.dumps(report, indent=1)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(text + "\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
