@@ -143,12 +143,18 @@ def main() -> None:
             run.mkdir()
             os.symlink(data / "features.h5", run / "features.h5")
             emoreact(run, "train", config=conf, seed=k)
+            # model.h5, or model_<method>.h5 for another [train] method: the one the run wrote
+            made = sorted(run.glob("model*.h5"))
+            if len(made) != 1:
+                raise SystemExit(f"bench_emotion_seeds: train wrote {[m.name for m in made]}, "
+                                 "expected one model file")
+            model = made[0]
             import h5py
 
-            with h5py.File(run / "model.h5", "r") as f:
+            with h5py.File(model, "r") as f:
                 metrics = json.loads(str(f.attrs["metrics"]).removeprefix("json:"))
-            row: dict = {"seed": k, "held_out_mae": r4(metrics["test"]["mae"])}
-            info, h5, tmp = run_react(VIDEO, conf, ("--model", str(run / "model.h5")))
+            row: dict = {"seed": k, "model": model.name, "held_out_mae": r4(metrics["test"]["mae"])}
+            info, h5, tmp = run_react(VIDEO, conf, ("--model", str(model)))
             if h5 is None:
                 raise SystemExit(f"bench_emotion_seeds: react failed for seed {k}: {info.get('error')}")
             real = reaction_summary(h5, info["wall_s"], None)
@@ -157,7 +163,7 @@ def main() -> None:
                 "gesture_kinds")}
             shutil.rmtree(tmp, ignore_errors=True)
             info, h5, tmp = run_react(synthetic, conf, ("--aam", str(data / "aam.h5"),
-                                                        "--model", str(run / "model.h5")))
+                                                        "--model", str(model)))
             if h5 is None:
                 raise SystemExit(f"bench_emotion_seeds: react of the synthetic video failed for "
                                  f"seed {k}: {info.get('error')}")
