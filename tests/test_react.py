@@ -543,6 +543,47 @@ def test_guarded_tracker_re_anchors_in_a_window_around_its_face(tiny_models, mon
     assert len(calls) >= 5 and all(c[:2] == (None, 0.0) for c in calls)
 
 
+def test_absent_scan_searches_every_frame_then_one_in_every():
+    from emoreact.pipeline.react import AbsentScan
+
+    pace = AbsentScan(after=3, every=4)
+    due = []
+    for _ in range(12):            # no face anywhere
+        due.append(pace.due())
+        pace.seen(False)
+    assert due == [True] * 3 + [True, False, False, False] * 2 + [True]
+    assert pace.skipped == 6
+    pace.seen(True)                # a face: every frame is searched again
+    assert pace.due() and pace.misses == 0
+    every = AbsentScan(after=0, every=1)
+    for _ in range(20):
+        assert every.due()
+        every.seen(False)
+    assert every.misses == 20 and every.skipped == 0
+
+
+def test_guarded_tracker_paces_its_search_of_an_empty_scene(tiny_models):
+    """After ``absent_after`` frames without a face the whole-frame search runs on one frame in
+    ``absent_scan_every``; the face is found again at most that many frames late, and with 1
+    every frame is searched as before."""
+    from emoreact.pipeline.aam import load_aam
+    from emoreact.pipeline.react import GuardedTracker
+
+    aam = load_aam(tiny_models / "aam.h5")
+    frames, _ = _clip_frames_and_truth(tiny_models)
+    blank = np.full_like(frames[0], int(np.median(frames[0])))
+    for every, late in ((4, 3), (1, 0)):
+        tr = GuardedTracker(aam, ReactSettings(absent_after=5, absent_scan_every=every))
+        assert all(tr.update(blank) is None for _ in range(26))
+        assert tr.detections == 5 + len(range(0, 21, every))
+        # the face comes back on a frame that is not searched: found on the next one that is
+        fits = [tr.update(g) for g in frames[:8]]
+        first = next(i for i, f in enumerate(fits) if f is not None)
+        assert first == late
+        assert all(f is not None for f in fits[first:])     # tracked from there on
+        assert tr.absent.misses == 0
+
+
 def test_cli_react_holds_on_frames_without_a_face(tiny_models, tmp_path):
     from emoreact.pipeline.artefacts import read_artefact
 

@@ -44,7 +44,7 @@ from ._record import frame_columns, reaction_arrays
 from ._run import (HoapPlan, Perception, fit_outliers, gesture_law, landmark_boxes, novelty_score,
                    perceive, plan_hoap3, trusted_frames)
 from ._schedule import Gesture, ReactionSchedule, schedule_reactions
-from ._track import GuardedTracker
+from ._track import AbsentScan, GuardedTracker
 from ._smooth import exponential_level, kalman_level, smooth_level
 from ._xinren import XinrenPlan, imitate_face, neutral_face
 
@@ -61,6 +61,6 @@ __all__ = [
     "Gesture", "ReactionSchedule", "schedule_reactions",
     "PANEL_WIDTH", "VideoSink", "annotate_frame", "arm_points", "stick_figure",
     "plot_level", "write_frames_csv",
-    "GuardedTracker", "Perception", "perceive", "landmark_boxes", "novelty_score", "trusted_frames", "fit_outliers", "HoapPlan", "gesture_law", "plan_hoap3",
+    "AbsentScan", "GuardedTracker", "Perception", "perceive", "landmark_boxes", "novelty_score", "trusted_frames", "fit_outliers", "HoapPlan", "gesture_law", "plan_hoap3",
     "XinrenPlan", "imitate_face", "neutral_face", "reaction_arrays", "frame_columns",
 ]

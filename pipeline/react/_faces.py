@@ -11,7 +11,8 @@ Tracking (:class:`FaceTracks`)
     :data:`MERGE_IOU` have caught one face: the younger (higher id) is ended.
 
 Finding faces
-    The Haar detector runs on the whole frame while no face is tracked and every
+    The Haar detector runs on the whole frame while no face is tracked (after ``absent_after``
+    frames without any, on one frame in ``absent_scan_every``: :class:`AbsentScan`) and every
     ``redetect_every`` frames (new people walking in; 0 = only while no face is tracked); while a
     face lost less than ``reid_s`` ago may come back, it also runs every frame in a window around
     where that face was (:meth:`FaceTracks._near`: the only place the identity rule could give
@@ -49,7 +50,7 @@ from ..errors import InputError, NoFaceError
 from ._frames import Frame
 from ._run import Perception, face_perception
 from ._settings import ReactSettings
-from ._track import GuardedTracker
+from ._track import AbsentScan, GuardedTracker
 
 __all__ = ["APPEARANCE_SIDE", "MERGE_IOU", "REGION_MARGIN", "FaceSet", "FaceTracks", "appearance",
            "box_iou", "choose_person", "face_arrays", "face_rows", "perceive_faces"]
@@ -153,6 +154,8 @@ class FaceTracks:
         self.model, self.s = model, settings
         self.reid_frames = int(round(float(settings.reid_s) * float(fps)))
         self.every = int(settings.redetect_every)
+        # an empty scene is searched on every absent_scan_every-th frame after absent_after
+        self.absent = AbsentScan(settings.absent_after, settings.absent_scan_every)
         self.max_faces = int(settings.max_faces)
         self.lost_residual = float(settings.lost_residual)
         self.active: dict[int, _Track] = {}
@@ -219,10 +222,11 @@ class FaceTracks:
         recent = [t for t in self.lost.values() if self.frame - t.lost_at <= self.reid_frames]
         periodic = self.every > 0 and self.frame % self.every == 0
         if len(self.active) < self.max_faces:
-            if not self.active or periodic:
+            if (not self.active and self.absent.due()) or (self.active and periodic):
                 self._search(gray, out, self._boxes_of(gray, self.model.detector))
-            elif recent:
+            elif recent and self.active:
                 self._search(gray, out, self._near(gray, recent))
+        self.absent.seen(bool(self.active))
         for fid in [k for k, t in self.lost.items() if self.frame - t.lost_at > self.reid_frames]:
             self._rejected_ended += self.lost.pop(fid).tracker.rejected
         return out

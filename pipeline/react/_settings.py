@@ -54,6 +54,10 @@ class ReactSettings(Settings):
     redetect_every, redetect_factor, window, size_ratio, max_shift, max_jump, min_face,
     lost_residual, crop, search
         Tracking (:class:`GuardedTracker`).
+    absent_after, absent_scan_every : int
+        After ``absent_after`` frames in a row without a face, the whole-frame search for one
+        runs on every ``absent_scan_every``-th frame only, until a face is found (1 = every
+        frame; :class:`~emoreact.pipeline.react.AbsentScan`).
     max_novelty : float
         Out-of-range gate on the network's standardised inputs, training sd (0 = off).
     max_residual_ratio : float
@@ -76,14 +80,15 @@ class ReactSettings(Settings):
 
     Limits (:attr:`LIMITS`, checked before any work; README "Limits"): folder_fps <= 1,000,
     max_frames <= 100,000,000, baseline_frames <= 100,000,000, neutral_min_frames <= 1,000,000,
-    redetect_every <= 1,000,000, window <= 100,000, kalman_max_rejects <= 1,000,000.
+    redetect_every <= 1,000,000, window <= 100,000, kalman_max_rejects <= 1,000,000,
+    absent_after <= 1,000,000, absent_scan_every <= 1,000.
     """
 
     SECTION: ClassVar[str] = "react"
     LIMITS: ClassVar[dict[str, float]] = {
         "folder_fps": 1_000, "max_frames": 100_000_000, "baseline_frames": 100_000_000,
         "neutral_min_frames": 1_000_000, "redetect_every": 1_000_000, "window": 100_000,
-        "kalman_max_rejects": 1_000_000,
+        "kalman_max_rejects": 1_000_000, "absent_after": 1_000_000, "absent_scan_every": 1_000,
     }
 
     neutral_band: tuple[float, ...] = (2.5, 3.5)
@@ -110,6 +115,8 @@ class ReactSettings(Settings):
     lost_residual: float = 0.9
     crop: float = 1.0
     search: float = 0.25
+    absent_after: int = 25
+    absent_scan_every: int = 5
     max_novelty: float = 4.0
     max_residual_ratio: float = 2.0
     onset_s: float = 0.2
@@ -144,6 +151,8 @@ class ReactSettings(Settings):
         self.check_number("min_face", 0.0, 1.0, lo_open=True)
         self.check_number("crop", 0.0)
         self.check_number("search", 0.0)
+        self.check_number("absent_after", 0, integer=True)
+        self.check_number("absent_scan_every", 1, integer=True)
         self.check_number("max_novelty", 0.0, what="[react] max_novelty / --max-novelty (0 = off)")
         self.check_number("max_residual_ratio", 0.0, 100.0,
                           what="[react] max_residual_ratio (0 = off)")

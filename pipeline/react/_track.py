@@ -23,6 +23,9 @@ measured in the model's own warped frame, stays ordinary. So here:
   (``search``) and the whole frame only when the window has no face;
 * a fit failing the checks drops the track and the detector runs again on the same frame; if
   that fails as well, the frame has no face.
+* once ``absent_after`` frames in a row have had no face, the whole-frame search runs on every
+  ``absent_scan_every``-th frame only (:class:`AbsentScan`), so a long stretch of an empty scene
+  costs a fifth of the scans, and a face coming back is found within that many frames.
 
 Fitting works on a crop around the previous shape (``crop`` × its size), which saves resizing the
 whole frame to the model's scale; landmarks are returned in full-frame pixels.
@@ -44,10 +47,51 @@ from ..aam import AAMTracker, fit_aam, init_shape_from_box
 from ..aam._fit import fit_crop
 from ._settings import ReactSettings
 
-__all__ = ["GuardedTracker"]
+__all__ = ["AbsentScan", "GuardedTracker"]
 
 def _diag(lm: np.ndarray) -> float:
     return float(np.linalg.norm(lm.max(axis=0) - lm.min(axis=0)))
+
+
+class AbsentScan:
+    """When to search a frame for a face while none is tracked.
+
+    Every frame for the first ``after`` frames without a face, then every ``every``-th frame
+    until one is found. A whole-frame Haar scan is the dearest step of a frame without a face
+    (a 720p scene ~42 ms, 1080p ~98 ms on one core, against ~3 ms for a tracked face), and an
+    empty scene can last minutes in a lab recording; a face coming back is found at most
+    ``every - 1`` frames late, and only after a second without one.
+
+    Parameters
+    ----------
+    after : int
+        Frames in a row without a face searched every frame (``[react] absent_after``).
+    every : int
+        Then one frame in this many (``[react] absent_scan_every``; 1 = every frame).
+
+    Attributes
+    ----------
+    misses : int
+        Frames in a row without a face so far.
+    skipped : int
+        Frames not searched.
+    """
+
+    def __init__(self, after: int, every: int):
+        self.after, self.every = int(after), max(1, int(every))
+        self.misses = 0
+        self.skipped = 0
+
+    def due(self) -> bool:
+        """Whether this frame (the next after :meth:`seen`'s last) is searched; counts the ones
+        that are not."""
+        due = self.misses < self.after or (self.misses - self.after) % self.every == 0
+        self.skipped += not due
+        return due
+
+    def seen(self, found: bool) -> None:
+        """Record whether this frame had a face."""
+        self.misses = 0 if found else self.misses + 1
 
 
 class GuardedTracker(AAMTracker):
@@ -108,6 +152,7 @@ class GuardedTracker(AAMTracker):
         self.region: tuple[int, int, int, int] | None = None
         self.exclude: np.ndarray | None = None
         self.boxes_of = None  # (gray, detector) -> boxes: a frame's detections shared by tracks
+        self.absent = AbsentScan(s.absent_after, s.absent_scan_every)
 
     # -- helpers -------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -301,6 +346,9 @@ class GuardedTracker(AAMTracker):
         self._since += 1
         shape = gray.shape
         if self.last is None:
+            if not self.absent.due():
+                self.absent.seen(False)
+                return None
             res, anchor = self._detect(gray)
             if res is not None and self._plausible(res, shape, anchor):
                 self._commit(anchor, res)
@@ -331,6 +379,7 @@ class GuardedTracker(AAMTracker):
                     self._since = 0
                 else:
                     res = None  # the fit went bad and the detector finds no face: lost
+        self.absent.seen(res is not None)
         if res is None:
             self.reset()
             return None
