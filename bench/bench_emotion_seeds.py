@@ -38,7 +38,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -49,7 +48,8 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _peers import RESULTS  # noqa: E402
-from bench_real_faces import VIDEO, r4, reaction_summary, run_react  # noqa: E402
+from bench_real_faces import (VIDEO, _attr, emoreact_command, parse_sets, r4,  # noqa: E402
+                              reaction_summary, run_react)
 
 REPO = HERE.parent
 
@@ -60,8 +60,7 @@ def log(msg: str) -> None:
 
 def emoreact(out: Path, *args: str, config: Path | None = None, seed: int | None = None) -> None:
     """Run one product command; raise with its last error line when it fails."""
-    exe = Path(sys.executable).parent / "emoreact"
-    cmd = [str(exe) if exe.exists() else "emoreact", "--quiet"]
+    cmd = [*emoreact_command(), "--quiet"]
     cmd += [*(["--config", str(config)] if config else []), *(["--seed", str(seed)] if seed is not None else [])]
     cmd += ["--out", str(out), *args]
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
@@ -71,36 +70,12 @@ def emoreact(out: Path, *args: str, config: Path | None = None, seed: int | None
         raise SystemExit(f"bench_emotion_seeds: `emoreact {' '.join(args)}` failed: {lines[-1]}")
 
 
-def overlay(sets: list[str]) -> dict:
-    """``SECTION.KEY=VALUE`` (TOML values) -> ``{section: {key: value}}``."""
-    out: dict = {}
-    for item in sets:
-        key, _, value = item.partition("=")
-        section, _, name = key.partition(".")
-        if not (section and name and value):
-            raise SystemExit(f"bench_emotion_seeds: --set wants SECTION.KEY=VALUE, got {item!r}")
-        out.setdefault(section, {})[name] = tomllib.loads(f"v = {value}")["v"]
-    return out
-
-
 def write_overlay(path: Path, cfg: dict) -> None:
     lines = []
     for section, keys in cfg.items():
         lines.append(f"[{section}]")
         lines += [f"{k} = {json.dumps(v)}" for k, v in keys.items()]
     path.write_text("\n".join(lines) + "\n")
-
-
-def synthetic_summary(h5: Path) -> dict:
-    import h5py
-
-    with h5py.File(h5, "r") as f:
-        kinds = [k.decode() if isinstance(k, bytes) else str(k) for k in f["gestures/kind"][()]]
-        mae = f.attrs.get("truth_mae_smoothed")
-        trusted = np.asarray(f["trusted"][()], bool)[np.asarray(f["face_found"][()], bool)]
-    return {"mae_vs_truth": r4(float(mae)) if mae is not None else None,
-            "trusted_of_face_frames": r4(trusted.mean()) if trusted.size else None,
-            "gestures": len(kinds), "gesture_kinds": kinds}
 
 
 def spread(values: list[float | int | None]) -> dict:
@@ -123,7 +98,10 @@ def main() -> None:
     if not VIDEO.exists():
         raise SystemExit(f"bench_emotion_seeds: {VIDEO} not found (the real test video)")
     t0 = time.perf_counter()
-    cfg = overlay(args.set)
+    try:
+        cfg = parse_sets(args.set)
+    except ValueError as exc:
+        ap.error(str(exc))
     work = Path(tempfile.mkdtemp(prefix="bench_emotion_seeds_"))
     report: dict = {"bench": "bench_emotion_seeds", "video": str(VIDEO), "seeds": args.seeds,
                     "overrides": cfg, "per_seed": []}
@@ -152,7 +130,7 @@ def main() -> None:
             import h5py
 
             with h5py.File(model, "r") as f:
-                metrics = json.loads(str(f.attrs["metrics"]).removeprefix("json:"))
+                metrics = _attr(f.attrs["metrics"])
             row: dict = {"seed": k, "model": model.name, "held_out_mae": r4(metrics["test"]["mae"])}
             info, h5, tmp = run_react(VIDEO, conf, ("--model", str(model)))
             if h5 is None:
@@ -167,7 +145,9 @@ def main() -> None:
             if h5 is None:
                 raise SystemExit(f"bench_emotion_seeds: react of the synthetic video failed for "
                                  f"seed {k}: {info.get('error')}")
-            row["synthetic_video"] = synthetic_summary(h5)
+            syn = reaction_summary(h5, info["wall_s"], None)
+            row["synthetic_video"] = {key: syn.get(key) for key in (
+                "mae_vs_truth", "trusted_of_face_frames", "gestures", "gesture_kinds")}
             shutil.rmtree(tmp, ignore_errors=True)
             log(f"seed {k}: held-out MAE {row['held_out_mae']}, real video "
                 f"{row['real_video']['gestures']} gestures {row['real_video']['gesture_kinds']}, "

@@ -513,6 +513,25 @@ def dlib_on_video(py: Path | None, video: Path, digest: str,
     return d, "computed"
 
 
+def parse_sets(items: list[str], known: dict | None = None) -> dict:
+    """``--set SECTION.KEY=VALUE`` options (TOML values) as ``{section: {key: value}}``; with
+    ``known``, the section must be one of its keys. Raises ValueError on a malformed item."""
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        section, dot, name = key.partition(".")
+        if not sep or not dot or not name or (known is not None and section not in known):
+            raise ValueError(f"--set takes SECTION.KEY=VALUE with a known section, got {item!r}")
+        out.setdefault(section, {})[name] = tomllib.loads(f"v = {value}")["v"]
+    return out
+
+
+def emoreact_command() -> list[str]:
+    """The product's command as the bench runs it: the venv's ``emoreact`` beside this Python."""
+    exe = Path(sys.executable).parent / "emoreact"
+    return [str(exe)] if exe.exists() else [shutil.which("emoreact") or "emoreact"]
+
+
 def _attr(v):
     if isinstance(v, bytes):
         v = v.decode()
@@ -535,8 +554,7 @@ def run_react(video: Path, config: Path | None = None, args: tuple[str, ...] = (
     """The product's command with default settings (or ``--config config`` over them, and
     ``args`` after ``react VIDEO``, e.g. ``("--model", path)``); (info, reaction.h5 in a temp
     dir, tmp)."""
-    exe = Path(sys.executable).parent / "emoreact"
-    cmd = [str(exe)] if exe.exists() else [shutil.which("emoreact") or "emoreact"]
+    cmd = emoreact_command()
     tmp = tempfile.mkdtemp(prefix="bench_real_faces_react_")
     cmd += ["--quiet", *(["--config", str(config)] if config else []), "--out", tmp,
             "react", str(video), "--no-video", *args]
@@ -585,6 +603,8 @@ def reaction_summary(h5: Path, wall_s: float | None, dl: dict | None) -> dict:
            "perception_fps": round(float(pfps), 1) if pfps is not None else None,
            "end_to_end_fps": round(n / max(wall_s, 1e-9), 1) if wall_s else None,
            "models": attrs.get("models", attrs.get("inputs")), "model_origins": attrs.get("model_origins")}
+    if "truth_mae_smoothed" in attrs:  # a synthetic video: the smoothed level against its truth
+        res["mae_vs_truth"] = r4(attrs["truth_mae_smoothed"])
     if pfps is None:
         res["perception_fps_note"] = "reaction.h5 has no perception_fps attribute"
     if dl is not None and len(dl["found"]) == n:
@@ -665,12 +685,12 @@ def main() -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     report: dict = {"bench": "real_faces", "quick": args.quick, "targets": TARGETS, "peers": {}}
     cfg_all = load_config(OVERLAY)
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        section, dot, name = key.partition(".")
-        if not sep or not dot or section not in cfg_all:
-            ap.error(f"--set takes SECTION.KEY=VALUE with a known section, got {item!r}")
-        cfg_all[section][name] = tomllib.loads(f"v = {value}")["v"]
+    try:
+        sets = parse_sets(args.set, known=cfg_all)
+    except ValueError as exc:
+        ap.error(str(exc))
+    for section, keys in sets.items():
+        cfg_all[section].update(keys)
     report["overrides"] = args.set
     peers = {} if args.no_peers else setup_peers(report)
     if args.no_peers:
