@@ -650,3 +650,47 @@ def test_the_default_cap_finds_a_small_face_in_a_large_frame_with_a_box_its_size
     assert len(found) >= 1 and abs(found[0, 2] - boxes[0, 2]) <= 0.1 * boxes[0, 2]
     old = aam.HaarDetector(1.05, 4, 0.2, 64.0)(canvas)
     assert not len(old) or old[0, 2] >= 64
+
+
+def test_a_fit_flagged_not_converged_is_retried_from_shifted_starts(split, model, tmp_path):
+    """``retry``: a fit whose residual fails the quality test is fitted again from its start
+    shifted by each fraction of its width along +x, -x, +y, -y, and the lowest-residual fit of
+    them all is returned (a converged first fit is returned as it is); a model built with
+    ``retry_shifts`` does it by default (kept through save/load)."""
+    ds, tr, va, te = split
+    i = te[0]
+    truth = ds.landmarks[i].astype(np.float64)
+    w = float(np.ptp(truth[:, 0]))
+    starts = aam.retry_starts(truth, (0.1, 0.2))
+    assert len(starts) == 8
+    np.testing.assert_allclose(starts[1] - truth, np.tile([-0.1 * w, 0.0], (68, 1)))
+    np.testing.assert_allclose(starts[6] - truth, np.tile([0.0, 0.2 * w], (68, 1)))
+    # a start a third of the face off its centre: the cascade does not get back from there
+    off = truth + np.array([0.35 * w, 0.0])
+    first = aam.fit_aam(model, ds.images[i], off, retry=())
+    assert not first.converged and first.starts == 1
+    again = aam.fit_aam(model, ds.images[i], off, retry=(0.35,))
+    assert again.starts == 5
+    singles = [aam.fit_aam(model, ds.images[i], s, retry=()) for s in [off] + aam.retry_starts(off, (0.35,))]
+    best = min(singles, key=lambda r: r.residual)
+    np.testing.assert_array_equal(again.landmarks, best.landmarks)
+    assert again.residual == best.residual < first.residual
+    assert again.converged            # the -x start is the face itself
+    assert aam.nme(again.landmarks, truth) < 0.05 < aam.nme(first.landmarks, truth)
+    assert again.iterations == sum(r.iterations for r in singles)
+    # a converged fit is not retried
+    near = aam.fit_aam(model, ds.images[i], truth, retry=(0.35,))
+    assert near.converged and near.starts == 1
+    np.testing.assert_array_equal(near.landmarks, aam.fit_aam(model, ds.images[i], truth, retry=()).landmarks)
+    # stored in the model: the default of its fits
+    assert model.retry_shifts == ()
+    m = aam.build_aam(ds.images[tr], ds.landmarks[tr], SMALL.replace(candidates=["sdm"],
+                      retry_shifts=[0.35]), np.random.default_rng(0))
+    aam.save_aam(tmp_path / "m.h5", m)
+    back = aam.load_aam(tmp_path / "m.h5")
+    assert back.retry_shifts == (0.35,)
+    assert not aam.fit_aam(back, ds.images[i], off, retry=()).converged
+    assert aam.fit_aam(back, ds.images[i], off).starts == 5
+    for bad in ([0.0], [0.7], ["x"], 0.1):
+        with pytest.raises(ConfigError, match="retry_shifts"):
+            SMALL.replace(retry_shifts=bad)

@@ -16,7 +16,7 @@ from ._appearance import FEATURES, feature_extractor
 from ._build import build_aam, init_errors, pca_rows, perturbed_inits
 from ._detect import HaarDetector, detect_faces, init_shape_from_box, match_box
 from ._features import FEATURE_NAMES, face_frame, shape_features
-from ._fit import FitResult, estimated_ms, fit_aam, plan_steps, texture_residual
+from ._fit import FitResult, estimated_ms, fit_aam, plan_steps, retry_starts, texture_residual
 from ._metrics import nme, normaliser
 from ._model import AAM, ScaleModel, load_aam, normalise_texture, save_aam
 from ._procrustes import align_similarity, apply_similarity, generalised_procrustes
@@ -34,6 +34,7 @@ __all__ = [
     "build_aam", "build_and_fit", "build_frame", "outer_band", "detect_faces", "estimated_ms", "face_frame",
     "feature_extractor", "fit_aam", "fit_plan", "generalised_procrustes", "init_errors",
     "init_shape_from_box", "load_aam", "match_box", "nme", "normalise_texture", "normaliser",
-    "pca_rows", "perturbed_inits", "plan_steps", "sample_texture", "save_aam", "shape_features",
+    "pca_rows", "perturbed_inits", "plan_steps", "retry_starts", "sample_texture", "save_aam",
+    "shape_features",
     "texture_residual", "warp_from_frame",
 ]

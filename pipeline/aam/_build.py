@@ -298,6 +298,8 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, settings: FitAAMSetting
     # the plan is chosen for single fits; a mirrored pair is two of them, averaged
     if settings.mirror_fit:
         model.meta["mirror_fit"] = True
+    if settings.retry_shifts:
+        model.meta["retry_shifts"] = [float(v) for v in settings.retry_shifts]
     model.meta["build_seconds"] = float(time.perf_counter() - t_start)
     return model
 

@@ -23,8 +23,8 @@ from ._model import AAM
 from ._workspace import FitWorkspace
 
 __all__ = ["FitResult", "estimated_ms", "feature_view", "fit_aam", "from_level", "level_cost",
-           "level_image", "plan_steps", "prepare_image", "shape_diagonal", "texture_residual",
-           "to_level"]
+           "level_image", "plan_steps", "prepare_image", "retry_starts", "shape_diagonal",
+           "texture_residual", "to_level"]
 
 
 @dataclass
@@ -47,7 +47,9 @@ class FitResult:
         Iterations (gradient steps plus regression stages) over all levels.
     time_ms : float
     level_iterations : tuple of int
-        Iterations per level, coarse to fine.
+        Iterations per level, coarse to fine (summed over the starts of a retried fit).
+    starts : int
+        Fits run: 1, or 1 + the retry's starts when the first was flagged not converged.
     """
 
     landmarks: np.ndarray
@@ -58,6 +60,7 @@ class FitResult:
     iterations: int
     time_ms: float = 0.0
     level_iterations: tuple = ()
+    starts: int = 1
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -277,7 +280,7 @@ def plan_steps(plan: list[dict], n_scales: int) -> list[tuple[type[FitAlgorithm]
 def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
             plan: list[dict] | None = None, clip: float | None = None,
             tol: float | None = None, workspace: FitWorkspace | None = None,
-            mirror: bool | None = None) -> FitResult:
+            mirror: bool | None = None, retry: tuple[float, ...] | None = None) -> FitResult:
     """Fit ``model`` to ``image`` from ``init_shape``, coarse to fine.
 
     With ``mirror``, the face is also fitted in the left-right mirrored image (from the mirrored
@@ -308,6 +311,11 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     mirror : bool, optional
         Average with the mirrored image's fit (see above; 68-point models only); default
         :attr:`AAM.mirror_fit` (``[fit_aam] mirror_fit`` when the model was built).
+    retry : tuple of float, optional
+        Shifts, as fractions of the start shape's width: a fit flagged not converged is fitted
+        again from the start moved by each of them along +x, -x, +y and -y, and the fit with
+        the lowest texture residual is kept (:func:`retry_starts`); default
+        :attr:`AAM.retry_shifts` (``[fit_aam] retry_shifts``); ``()`` fits once.
 
     Returns
     -------
@@ -326,19 +334,58 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
         raise InputError("fit_aam: init_shape contains NaN or inf")
     if mirror:
         check_mirror(model.n_points)
-    img, off = fit_crop(np.asarray(image), s)
-    s = s - off
+    shifts = model.retry_shifts if retry is None else tuple(float(v) for v in retry)
     fit = _fit_mirrored_pair if mirror else _fit_levels
-    s, per_level, lv, view = fit(model, ws, steps, img, s, clip, tol)
-    # the quality score of the final shape, in the finest level's feature image
-    residual, b_g = lv.explain(lv.sample(view.features, view.view(s)))
+    image = np.asarray(image)
+    best = _attempt(model, ws, steps, fit, image, s, clip, tol)
+    total = list(best[4])
+    n_starts = 1
+    if shifts and best[2] > model.residual_threshold:
+        # a failed fit is mostly a start outside the cascade's reach (the Haar box off the face's
+        # centre): the other starts are scored by the same residual that flagged it
+        for start in retry_starts(s, shifts):
+            again = _attempt(model, ws, steps, fit, image, start, clip, tol)
+            total = [a + b for a, b in zip(total, again[4])]
+            n_starts += 1
+            if again[2] < best[2]:
+                best = again
+    s, off, residual, b_g, _ = best
     b_s, _, _ = model.shape_params(s, clip=clip)
     c = model.appearance_params(b_s, b_g)
     return FitResult(landmarks=(s + off).astype(np.float32), b_s=b_s.astype(np.float32),
                      c=c.astype(np.float32), residual=residual,
                      converged=bool(residual <= model.residual_threshold),
-                     iterations=int(sum(per_level)), time_ms=(time.perf_counter() - t0) * 1e3,
-                     level_iterations=tuple(per_level))
+                     iterations=int(sum(total)), time_ms=(time.perf_counter() - t0) * 1e3,
+                     level_iterations=tuple(total), starts=n_starts)
+
+
+def _attempt(model: AAM, ws: FitWorkspace, steps, fit, image: np.ndarray, s: np.ndarray,
+             clip: float, tol: float):
+    """One coarse-to-fine fit (``fit``: :func:`_fit_levels` or :func:`_fit_mirrored_pair`) of
+    ``image`` from image-pixel shape ``s`` ``(P, 2)`` on a crop around it: ``(landmarks (P, 2)
+    in the crop, the crop's offset, texture residual, b_g, iterations per level)``."""
+    img, off = fit_crop(image, s)
+    s, per_level, lv, view = fit(model, ws, steps, img, s - off, clip, tol)
+    # the quality score of the final shape, in the finest level's feature image
+    residual, b_g = lv.explain(lv.sample(view.features, view.view(s)))
+    return s, off, residual, b_g, per_level
+
+
+def retry_starts(start: np.ndarray, shifts: tuple[float, ...]) -> list[np.ndarray]:
+    """The starts of a retried fit: ``start`` ``(P, 2)`` moved by each of ``shifts`` (fractions
+    of its width) along +x, -x, +y and -y, in that order for each shift.
+
+    On the real faces' 4 subject-disjoint folds (the shipped settings, mirrored pairs), the best
+    of such starts by texture residual lowers the mean NME of the fits first flagged not
+    converged; diagonal shifts, rotations (±10-30°) and scalings (0.85-1.15) of the start did
+    not help (measured at stop 23).
+    """
+    w = float(np.ptp(start[:, 0]))
+    out = []
+    for f in shifts:
+        for d in ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)):
+            out.append(start + np.array(d) * (f * w))
+    return out
 
 
 def _fit_levels(model: AAM, ws: FitWorkspace, steps, img: np.ndarray, s: np.ndarray,

@@ -172,6 +172,13 @@ class AAM:
         return bool(self.meta.get("mirror_fit", False))
 
     @property
+    def retry_shifts(self) -> tuple[float, ...]:
+        """Start shifts (fractions of the start shape's width) from which a fit flagged not
+        converged is retried by default (``[fit_aam] retry_shifts``; models built before it and
+        with it empty fit once)."""
+        return tuple(float(v) for v in self.meta.get("retry_shifts", ()))
+
+    @property
     def detector(self) -> HaarDetector:
         """The Haar detector the model was built with (its box template fits its boxes)."""
         return HaarDetector(**self.meta["detector"])

@@ -40,6 +40,10 @@ class FitAAMSettings(Settings):
     mirror_fit : bool
         The model's fits also fit the left-right mirrored image and average the two
         (:func:`~._fit.fit_aam` ``mirror``; 68-point markup only): twice the cost, lower error.
+    retry_shifts : tuple of float in (0, 0.5]
+        The model's fits flagged not converged are fitted again from the start shifted by each
+        of these (fractions of its width) along ±x and ±y, keeping the lowest residual
+        (:func:`~._fit.fit_aam` ``retry``); empty = one fit.
     poic_iterations, aic_iterations : int >= 1
         Iteration limits of project-out and alternating inverse compositional fitting.
     sdm_stages, sdm_pixels, sdm_perturbations, sdm_max_samples : int >= 1
@@ -115,6 +119,7 @@ class FitAAMSettings(Settings):
     shape_clip: float = 3.0
     tolerance: float = 0.05
     mirror_fit: bool = False
+    retry_shifts: tuple[float, ...] = ()
     poic_iterations: int = 20
     aic_iterations: int = 8
     sdm_stages: int = 3
@@ -176,6 +181,12 @@ class FitAAMSettings(Settings):
                               f"shift sd], got {spread!r}")
         for j, v in enumerate(spread):
             self.check_number("sdm_spread", 0.0, value=v, what=f"[fit_aam] sdm_spread[{j}]")
+        shifts = self.retry_shifts
+        if not isinstance(shifts, tuple) or len(shifts) > 16:
+            raise ConfigError(f"[fit_aam] retry_shifts must be a list of at most 16 shifts, got {shifts!r}")
+        for j, v in enumerate(shifts):
+            self.check_number("retry_shifts", 0.0, 0.5, lo_open=True, value=v,
+                              what=f"[fit_aam] retry_shifts[{j}]")
         cands = self.candidates
         bad = [a for a in cands if a not in ALGORITHMS] if isinstance(cands, tuple) else cands
         if bad or not cands:

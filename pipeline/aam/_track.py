@@ -69,8 +69,9 @@ class AAMTracker:
         if self.last is None or periodic:
             res = self._detect(gray)
         else:
-            # from the last frame's fit: no mirrored second fit (AAM.mirror_fit), as in react
-            res = fit_aam(self.model, gray, self.last.landmarks, mirror=False)
+            # from the last frame's fit: no mirrored second fit (AAM.mirror_fit) and no retry
+            # from shifted starts (AAM.retry_shifts), as in react: a failed one re-detects
+            res = fit_aam(self.model, gray, self.last.landmarks, mirror=False, retry=())
             if res.residual > self.redetect_residual:
                 fresh = self._detect(gray)
                 if fresh is not None and fresh.residual < res.residual:

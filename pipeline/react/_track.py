@@ -173,15 +173,16 @@ class GuardedTracker(AAMTracker):
         # one fit, never the model's mirrored pair (AAM.mirror_fit): on a video most fits start
         # from the last frame's, and on the real talker even the fits from a Haar box gained
         # nothing measurable from it (trusted frames and NME against dlib the same) and cost
-        # perception 200 -> 178 frames/s
-        mirror = False
+        # perception 200 -> 178 frames/s. Nor the retry from shifted starts (AAM.retry_shifts)
+        # of a fit flagged not converged: the tracker's guards re-detect instead
+        mirror, retry = False, ()
         if self.crop <= 0:
-            return fit_aam(self.model, gray, init, mirror=mirror)
+            return fit_aam(self.model, gray, init, mirror=mirror, retry=retry)
         # always the crop (most=1), also where it is most of the frame: a track's fits then do
         # not change grid when the face comes near the camera
         part, off = fit_crop(gray, init, factor=self.crop, most=1.0)
         off = off.astype(np.float32)
-        res = fit_aam(self.model, part, init - off, mirror=mirror)
+        res = fit_aam(self.model, part, init - off, mirror=mirror, retry=retry)
         return replace(res, landmarks=(res.landmarks + off).astype(np.float32))
 
     def _anchor(self, box: np.ndarray) -> dict:
