@@ -795,3 +795,38 @@ def test_a_fit_far_worse_than_the_faces_own_is_untrusted():
     assert not fit_outliers(np.array([5.0]), np.array([True]), 2.0, float("nan")).any()
     with pytest.raises(ConfigError, match="max_residual_ratio"):
         ReactSettings(max_residual_ratio=-1.0).validate()
+
+
+def test_guarded_tracker_retries_a_detection_whose_fits_all_fail(tiny_models, monkeypatch):
+    """When no Haar box gives a plausible fit, the detection is fitted once more with the model's
+    retry from shifted starts (``AAM.retry_shifts``) and taken if that fit is plausible; a model
+    without retry shifts, or a box whose fit is plausible, never costs the retry."""
+    from dataclasses import replace
+
+    import emoreact.pipeline.react._track as T
+    from emoreact.pipeline.aam import load_aam, nme
+    from emoreact.pipeline.react import GuardedTracker
+
+    aam = load_aam(tiny_models / "aam.h5")
+    frames, truth = _clip_frames_and_truth(tiny_models)
+    width = float(np.ptp(truth[0][:, 0]))
+    real, calls = T.fit_aam, []
+
+    def caught_on_the_hair(model, img, init, *, mirror=None, retry=None):
+        calls.append(retry)
+        r = real(model, img, init, mirror=mirror, retry=retry)
+        # the single fits land half a face off (as one caught on the hair); the retry does not
+        return replace(r, landmarks=r.landmarks + np.float32([0.5 * width, 0])) if retry == () else r
+
+    monkeypatch.setattr(T, "fit_aam", caught_on_the_hair)
+    tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
+    assert tr.update(frames[0]) is None and tr.retries == 0 and None not in calls  # no retry shifts
+    aam.meta["retry_shifts"] = [0.1]
+    tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
+    calls.clear()
+    f = tr.update(frames[0])
+    assert f is not None and tr.retries == 1 and calls[-1] is None
+    assert nme(f.landmarks.astype(np.float64), truth[0]) < 0.12
+    monkeypatch.setattr(T, "fit_aam", real)
+    tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
+    assert tr.update(frames[0]) is not None and tr.retries == 0

@@ -122,6 +122,9 @@ class GuardedTracker(AAMTracker):
         Fits refused by the checks.
     restarts : int
         Refits from the box template without the detector.
+    retries : int
+        Detections whose boxes gave no plausible fit, refitted with the model's retry from
+        shifted starts (:attr:`AAM.retry_shifts`).
     region : (x0, y0, x1, y1) of int, or None
         The track's window (pixel bounds, end exclusive): a detection centred outside it is not
         this track's face; None = anywhere.
@@ -149,6 +152,7 @@ class GuardedTracker(AAMTracker):
         self._since = 0
         self.rejected = 0
         self.restarts = 0
+        self.retries = 0
         self.region: tuple[int, int, int, int] | None = None
         self.exclude: np.ndarray | None = None
         self.boxes_of = None  # (gray, detector) -> boxes: a frame's detections shared by tracks
@@ -169,13 +173,13 @@ class GuardedTracker(AAMTracker):
             return self.base_threshold
         return max(self.base_threshold, self.factor * float(np.median(self._recent)))
 
-    def _fit(self, gray: np.ndarray, init: np.ndarray):
+    def _fit(self, gray: np.ndarray, init: np.ndarray, *, from_box: bool = False):
         # one fit, never the model's mirrored pair (AAM.mirror_fit): on a video most fits start
         # from the last frame's, and on the real talker even the fits from a Haar box gained
         # nothing measurable from it (trusted frames and NME against dlib the same) and cost
         # perception 200 -> 178 frames/s. Nor the retry from shifted starts (AAM.retry_shifts)
         # of a fit flagged not converged: the tracker's guards re-detect instead
-        mirror, retry = False, ()
+        mirror, retry = False, (None if from_box else ())
         if self.crop <= 0:
             return fit_aam(self.model, gray, init, mirror=mirror, retry=retry)
         # always the crop (most=1), also where it is most of the frame: a track's fits then do
@@ -263,6 +267,14 @@ class GuardedTracker(AAMTracker):
                 near = bool(d <= self.shift * anchor["box"][2])
             tried.append((not ok, not near, float(fit.residual), len(tried), fit, anchor))
         tried.sort(key=lambda c: c[:4])
+        if tried[0][0] and self.model.retry_shifts:
+            # no box gave a plausible fit: the model's retry from shifted starts (a Haar box off
+            # the face's centre), from the largest box; on a face found at once it never runs
+            anchor = self._anchor(boxes[same][0])
+            fit = self._fit(gray, anchor["init"], from_box=True)
+            self.retries += 1
+            if self._plausible(fit, gray.shape, anchor):
+                return fit, anchor
         return tried[0][4], tried[0][5]
 
     def _track_detector(self, gray: np.ndarray, detector):
