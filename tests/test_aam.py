@@ -694,3 +694,37 @@ def test_a_fit_flagged_not_converged_is_retried_from_shifted_starts(split, model
     for bad in ([0.0], [0.7], ["x"], 0.1):
         with pytest.raises(ConfigError, match="retry_shifts"):
             SMALL.replace(retry_shifts=bad)
+
+
+REAL = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/faces is not beside the repository")
+def test_a_fallback_cascade_answers_only_where_the_default_finds_no_face(tmp_path):
+    """``fallback``: OpenCV's alt2 frontal-face cascade runs only where the default cascade finds
+    no face. One of the real faces the default misses (a dark-skinned person, as the importer
+    crops it) is then found, on the face; a blank image stays empty, and the detector stores
+    the fallback only when it has one (older models read as none)."""
+    import shutil
+
+    from emoreact.pipeline.faces import PrepareSettings
+    from emoreact.pipeline.importers import import_dataset
+
+    stem = "dlibjohns_John_Salley_000194_02159572_face0"
+    for ext in (".png", ".pts"):
+        shutil.copy(REAL / (stem + ext), tmp_path / (stem + ext))
+    ds = import_dataset(kind="pts", folder=tmp_path, settings=PrepareSettings(image_size=128),
+                        rng=np.random.default_rng(0))
+    img, pts = ds.images[0], ds.landmarks[0]
+    plain = aam.HaarDetector(1.05, 4, 0.2, 40.0)
+    alt2 = aam.HaarDetector(1.05, 4, 0.2, 40.0, fallback="haarcascade_frontalface_alt2")
+    assert len(plain(img)) == 0
+    found = alt2(img)
+    assert len(found) == 1 and aam.match_box(found, pts) == 0
+    assert len(alt2(np.full((128, 128), 120, np.uint8))) == 0
+    assert alt2.primary == plain
+    assert "fallback" not in plain.as_dict() and aam.HaarDetector(**alt2.as_dict()) == alt2
+    s = FitAAMSettings(fallback_cascade="haarcascade_frontalface_alt2")
+    assert s.detector.fallback == "haarcascade_frontalface_alt2"
+    with pytest.raises(ConfigError, match="fallback_cascade"):
+        FitAAMSettings(fallback_cascade="haarcascade_eye")

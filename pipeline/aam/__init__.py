@@ -14,7 +14,7 @@ from ._algorithms import (ALGORITHMS, AlternatingIC, CascadeThenProjectOut, FitA
                           InverseCompositional, ProjectOutIC, RegressionCascade)
 from ._appearance import FEATURES, feature_extractor
 from ._build import build_aam, init_errors, pca_rows, perturbed_inits
-from ._detect import HaarDetector, detect_faces, init_shape_from_box, match_box
+from ._detect import FALLBACK_CASCADES, HaarDetector, detect_faces, init_shape_from_box, match_box
 from ._features import FEATURE_NAMES, face_frame, shape_features
 from ._fit import FitResult, estimated_ms, fit_aam, plan_steps, retry_starts, texture_residual
 from ._metrics import nme, normaliser
@@ -28,7 +28,7 @@ from ._workspace import FitWorkspace, LevelWorkspace
 
 __all__ = [
     "AAM", "AAMFit", "AAMTracker", "ALGORITHMS", "AlternatingIC", "CascadeThenProjectOut",
-    "FEATURES", "FEATURE_NAMES", "MODEL_PNG", "OVERLAY_PNG", "FitAAMPaths", "FitAAMSettings", "FitAlgorithm", "FitResult",
+    "FALLBACK_CASCADES", "FEATURES", "FEATURE_NAMES", "MODEL_PNG", "OVERLAY_PNG", "FitAAMPaths", "FitAAMSettings", "FitAlgorithm", "FitResult",
     "FitWorkspace", "Frame", "HaarDetector", "InverseCompositional", "LevelWorkspace",
     "ProjectOutIC", "RegressionCascade", "ScaleModel", "align_similarity", "apply_similarity",
     "build_aam", "build_and_fit", "build_frame", "outer_band", "detect_faces", "estimated_ms", "face_frame",

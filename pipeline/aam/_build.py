@@ -238,13 +238,16 @@ def build_aam(images: np.ndarray, landmarks: np.ndarray, settings: FitAAMSetting
                                                        "n_train": int(n)},
                 features=extractor.name, image_diagonal=float(settings.image_diagonal))
     detector = settings.detector
+    # the box template (and the init errors the cascade trains on) from the default cascade's
+    # boxes alone: a fallback cascade only answers where it finds none, with boxes of its shape
+    primary = detector.primary
     model.meta["detector"] = detector.as_dict()
 
     # box-to-shape similarity from Haar detections on (up to box_max_faces) training faces
     sub = rng.permutation(n)[: int(settings.box_max_faces)]
     boxes, idx = [], []
     for i in progress(sub):
-        found = detector(np.asarray(images[i]))
+        found = primary(np.asarray(images[i]))
         j = match_box(found, L[i])
         if j >= 0:
             boxes.append(found[j])
@@ -425,7 +428,7 @@ def _select_plan(model: AAM, images, L, val_images, val_landmarks, errors,
         vi, vl = [val_images[i] for i in pick], np.asarray(val_landmarks, np.float64)[pick]
     sets = {}
     inits, truth, imgs = [], [], []
-    detector = model.detector
+    detector = model.detector.primary      # as the box template was learned
     for im, t in zip(vi, vl):
         found = detector(np.asarray(im))
         j = match_box(found, t)

@@ -9,7 +9,7 @@ from ..errors import ConfigError
 from ..settings import Settings
 from ._algorithms import ALGORITHMS
 from ._appearance import FEATURES
-from ._detect import HaarDetector
+from ._detect import FALLBACK_CASCADES, HaarDetector
 
 __all__ = ["FitAAMSettings"]
 
@@ -79,6 +79,9 @@ class FitAAMSettings(Settings):
         Cap on the smallest face side, px (0 = none): ``min_size_frac`` of a large frame's
         shorter side would miss every face smaller than it (20 % of a 1080p frame is 216 px);
         capped, a face of this size is found at any resolution.
+    fallback_cascade : str
+        Another of OpenCV's frontal-face cascades (:data:`~._detect.FALLBACK_CASCADES`) tried
+        where the default finds no face ("" = none); the box template is the default's.
     algorithm : str
         Fit plan: ``"auto"`` (the one measured at build time) or one algorithm name for every
         scale, or one per scale, comma-separated.
@@ -141,6 +144,7 @@ class FitAAMSettings(Settings):
     min_neighbors: int = 4
     min_size_frac: float = 0.2
     min_size_max_px: float = 40.0
+    fallback_cascade: str = ""
     algorithm: str = "auto"
     overlay_faces: int = 18
 
@@ -195,6 +199,9 @@ class FitAAMSettings(Settings):
         self.check_number("scale_factor", 1.0, lo_open=True)
         self.check_number("min_size_frac", 0.0, 1.0)
         self.check_number("min_size_max_px", 0.0)
+        if self.fallback_cascade not in ("",) + FALLBACK_CASCADES:
+            raise ConfigError(f"[fit_aam] fallback_cascade: unknown {self.fallback_cascade!r} "
+                              f"(known: \"\" = none, {', '.join(FALLBACK_CASCADES)})")
         self.plan_names()                     # a typo never rebuilds or replaces an artefact
 
     # -- derived views ----------------------------------------------------------------------------
@@ -227,4 +234,5 @@ class FitAAMSettings(Settings):
         """The Haar detector these settings describe (stored in the model's ``meta``)."""
         return HaarDetector(scale_factor=self.scale_factor, min_neighbors=self.min_neighbors,
                             min_size_frac=self.min_size_frac,
-                            min_size_max_px=self.min_size_max_px)
+                            min_size_max_px=self.min_size_max_px,
+                            fallback=self.fallback_cascade)
