@@ -728,3 +728,23 @@ def test_a_fallback_cascade_answers_only_where_the_default_finds_no_face(tmp_pat
     assert s.detector.fallback == "haarcascade_frontalface_alt2"
     with pytest.raises(ConfigError, match="fallback_cascade"):
         FitAAMSettings(fallback_cascade="haarcascade_eye")
+
+
+def test_a_model_with_damaged_retry_or_fallback_settings_is_refused(split, model, tmp_path):
+    """``load_aam`` refuses retry shifts that are not fractions in (0, 0.5] and an unknown
+    fallback cascade (one clear error instead of a failure mid-fit); ``fit_aam`` refuses such
+    shifts given directly."""
+    import copy
+
+    from emoreact.pipeline.errors import ArtefactError, InputError
+
+    ds, _, _, te = split
+    for key, bad in (("retry_shifts", ["wide"]), ("retry_shifts", [0.9]),
+                     ("detector", {**model.meta["detector"], "fallback": "../../my_cascade"})):
+        m = copy.copy(model)
+        m.meta = {**model.meta, key: bad}
+        aam.save_aam(tmp_path / "bad.h5", m)
+        with pytest.raises(ArtefactError, match="bad.h5"):
+            aam.load_aam(tmp_path / "bad.h5")
+    with pytest.raises(InputError, match="retry shifts"):
+        aam.fit_aam(model, ds.images[te[0]], ds.landmarks[te[0]], retry=(float("nan"),))

@@ -335,6 +335,9 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     if mirror:
         check_mirror(model.n_points)
     shifts = model.retry_shifts if retry is None else tuple(float(v) for v in retry)
+    if not all(math.isfinite(v) and 0 < v <= 0.5 for v in shifts):
+        raise InputError(f"fit_aam: retry shifts must be fractions in (0, 0.5] of the face's "
+                         f"width, got {list(shifts)}")
     fit = _fit_mirrored_pair if mirror else _fit_levels
     image = np.asarray(image)
     best = _attempt(model, ws, steps, fit, image, s, clip, tol)

@@ -9,6 +9,7 @@ and fitter tables. Root attributes hold the scalars (``diagonal``, ``channels``,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -19,7 +20,7 @@ from ..artefacts import check_values, read_artefact, write_artefact
 from ..errors import ArtefactError, ConfigError
 from ..registry import ARTEFACTS
 from ._appearance import FeatureImage, feature_extractor
-from ._detect import HaarDetector
+from ._detect import FALLBACK_CASCADES, HaarDetector
 from ._procrustes import align_similarity, apply_similarity
 from ._warp import Frame, warp_from_frame
 
@@ -434,6 +435,11 @@ def load_aam(path: str | Path) -> AAM:
                     features=str(a["features"]) if "features" in a else "grey",
                     image_diagonal=float(a["image_diagonal"]) if "image_diagonal" in a else 0.0)
         model.extractor                                   # an unknown feature name fails here
+        shifts = model.retry_shifts                       # so do retry shifts that are not numbers
+        if not all(math.isfinite(v) and 0 < v <= 0.5 for v in shifts):
+            raise ValueError(f"retry_shifts {list(shifts)} outside (0, 0.5]")
+        if model.detector.fallback not in ("",) + FALLBACK_CASCADES:
+            raise ValueError(f"unknown fallback cascade {model.detector.fallback!r}")
     except KeyError as exc:
         raise ArtefactError(f"{art.path}: incomplete AAM artefact (missing {exc})") from None
     except ConfigError as exc:
