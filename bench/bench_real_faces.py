@@ -348,14 +348,17 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
         pred = np.zeros((len(te), 68, 2))
         ms = np.zeros(len(te))
         conv = np.zeros(len(te), bool)
+        starts = np.ones(len(te), int)
         for j, i in enumerate(te):
             r = aam.fit_aam(model, ds.images[i], aam.init_shape_from_box(model, boxes[i]))
-            pred[j], ms[j], conv[j] = r.landmarks, r.time_ms, r.converged
+            pred[j], ms[j], conv[j], starts[j] = r.landmarks, r.time_ms, r.converged, r.starts
         pools[f"emoreact_{feat}"].add(te, pred, ms, conv)
         e = np.atleast_1d(aam.nme(pred, truth[te]))
         info["emoreact"][feat] = {"build_s": round(build_s, 1), "plan": [p["algorithm"] for p in model.plan],
                                   "nme_mean": r4(e.mean()), "frac_below_0.08": r4(np.mean(e < GOOD)),
-                                  "ms_median": round(float(np.median(ms)), 3)}
+                                  "ms_median": round(float(np.median(ms)), 3),
+                                  # fits flagged not converged and retried from shifted starts
+                                  "retried": int(np.sum(starts > 1)), "starts_mean": r4(starts.mean())}
         log(f"  {ev['name']} {feat}: build {build_s:.1f} s, NME {e.mean():.4f}, {np.median(ms):.2f} ms")
         if feat == base_feat:
             base_model = model
@@ -401,6 +404,9 @@ def part1(args, features: list[str], cfg_all: dict, peers: dict) -> dict:
         if j >= 0:
             boxes[i] = found[j]
     detected = np.isfinite(boxes[:, 0])
+    # faces only the fallback cascade finds ([fit_aam] fallback_cascade)
+    by_fallback = int(sum(1 for i in np.flatnonzero(detected)
+                          if aam.match_box(detector.primary(ds.images[i]), ds.landmarks[i]) < 0))
     fold = assign_folds(ds.subject, K_FOLDS)
     run_folds = (args.folds if args.folds is not None
                  else list(range(2 if args.quick else K_FOLDS)))
@@ -433,6 +439,7 @@ def part1(args, features: list[str], cfg_all: dict, peers: dict) -> dict:
     out = {
         "data": str(REAL), "faces": int(ds.n), "subjects": int(len(np.unique(ds.subject))),
         "haar_detected": int(detected.sum()), "haar_missed": int((~detected).sum()),
+        "haar_fallback_cascade": detector.fallback or None, "haar_found_by_fallback": by_fallback,
         "note": "landmarks are dlib's own predictions: NME is agreement with dlib, and dlib is flattered",
         "folds": {"k": K_FOLDS, "run": [f"fold{k}" for k in run_folds],
                   "faces_per_fold": [int(np.sum(fold == k)) for k in range(K_FOLDS)],
