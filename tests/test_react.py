@@ -810,13 +810,15 @@ def test_guarded_tracker_retries_a_detection_whose_fits_all_fail(tiny_models, mo
     aam = load_aam(tiny_models / "aam.h5")
     frames, truth = _clip_frames_and_truth(tiny_models)
     width = float(np.ptp(truth[0][:, 0]))
-    real, calls = T.fit_aam, []
+    real, calls, flag = T.fit_aam, [], {"converged": False}
 
     def caught_on_the_hair(model, img, init, *, mirror=None, retry=None):
         calls.append(retry)
         r = real(model, img, init, mirror=mirror, retry=retry)
-        # the single fits land half a face off (as one caught on the hair); the retry does not
-        return replace(r, landmarks=r.landmarks + np.float32([0.5 * width, 0])) if retry == () else r
+        # the single fits land half a face off (as one caught on the hair) and fail the quality
+        # test; the retry does not
+        return (replace(r, landmarks=r.landmarks + np.float32([0.5 * width, 0]), **flag)
+                if retry == () else r)
 
     monkeypatch.setattr(T, "fit_aam", caught_on_the_hair)
     tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
@@ -827,6 +829,10 @@ def test_guarded_tracker_retries_a_detection_whose_fits_all_fail(tiny_models, mo
     f = tr.update(frames[0])
     assert f is not None and tr.retries == 1 and calls[-1] is None
     assert nme(f.landmarks.astype(np.float64), truth[0]) < 0.12
+    # an implausible fit that passes the quality test is no failed start: not retried
+    flag["converged"] = True
+    tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
+    assert tr.update(frames[0]) is None and tr.retries == 0
     monkeypatch.setattr(T, "fit_aam", real)
     tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
     assert tr.update(frames[0]) is not None and tr.retries == 0

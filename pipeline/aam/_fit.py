@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -341,18 +342,18 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     fit = _fit_mirrored_pair if mirror else _fit_levels
     image = np.asarray(image)
     best = _attempt(model, ws, steps, fit, image, s, clip, tol)
-    total = list(best[4])
+    total = list(best.per_level)
     n_starts = 1
-    if shifts and best[2] > model.residual_threshold:
+    if shifts and best.residual > model.residual_threshold:
         # a failed fit is mostly a start outside the cascade's reach (the Haar box off the face's
         # centre): the other starts are scored by the same residual that flagged it
         for start in retry_starts(s, shifts):
             again = _attempt(model, ws, steps, fit, image, start, clip, tol)
-            total = [a + b for a, b in zip(total, again[4])]
+            total = [a + b for a, b in zip(total, again.per_level)]
             n_starts += 1
-            if again[2] < best[2]:
+            if again.residual < best.residual:
                 best = again
-    s, off, residual, b_g, _ = best
+    s, off, residual, b_g = best.shape, best.offset, best.residual, best.b_g
     b_s, _, _ = model.shape_params(s, clip=clip)
     c = model.appearance_params(b_s, b_g)
     return FitResult(landmarks=(s + off).astype(np.float32), b_s=b_s.astype(np.float32),
@@ -362,16 +363,25 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
                      level_iterations=tuple(total), starts=n_starts)
 
 
+class _Attempt(NamedTuple):
+    """One coarse-to-fine fit of :func:`fit_aam` (one start)."""
+
+    shape: np.ndarray      # (P, 2), in the crop's pixels
+    offset: np.ndarray     # (2,), the crop's origin in the image
+    residual: float        # texture residual (the quality score)
+    b_g: np.ndarray        # texture parameters of the final shape
+    per_level: list        # iterations per level
+
+
 def _attempt(model: AAM, ws: FitWorkspace, steps, fit, image: np.ndarray, s: np.ndarray,
-             clip: float, tol: float):
+             clip: float, tol: float) -> _Attempt:
     """One coarse-to-fine fit (``fit``: :func:`_fit_levels` or :func:`_fit_mirrored_pair`) of
-    ``image`` from image-pixel shape ``s`` ``(P, 2)`` on a crop around it: ``(landmarks (P, 2)
-    in the crop, the crop's offset, texture residual, b_g, iterations per level)``."""
+    ``image`` from image-pixel shape ``s`` ``(P, 2)`` on a crop around it."""
     img, off = fit_crop(image, s)
     s, per_level, lv, view = fit(model, ws, steps, img, s - off, clip, tol)
     # the quality score of the final shape, in the finest level's feature image
     residual, b_g = lv.explain(lv.sample(view.features, view.view(s)))
-    return s, off, residual, b_g, per_level
+    return _Attempt(s, off, residual, b_g, per_level)
 
 
 def retry_starts(start: np.ndarray, shifts: tuple[float, ...]) -> list[np.ndarray]:

@@ -267,9 +267,11 @@ class GuardedTracker(AAMTracker):
                 near = bool(d <= self.shift * anchor["box"][2])
             tried.append((not ok, not near, float(fit.residual), len(tried), fit, anchor))
         tried.sort(key=lambda c: c[:4])
-        if tried[0][0] and self.model.retry_shifts:
-            # no box gave a plausible fit: the model's retry from shifted starts (a Haar box off
-            # the face's centre), from the largest box; on a face found at once it never runs
+        first = next(c[4] for c in tried if c[3] == 0)      # the fit from the largest box
+        if tried[0][0] and self.model.retry_shifts and not first.converged:
+            # no box gave a plausible fit, and the largest one's failed the quality test: the
+            # model's retry from shifted starts (a Haar box off the face's centre); on a face
+            # found at once it never runs
             anchor = self._anchor(boxes[same][0])
             fit = self._fit(gray, anchor["init"], from_box=True)
             self.retries += 1
