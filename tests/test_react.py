@@ -562,6 +562,26 @@ def test_absent_scan_searches_every_frame_then_one_in_every():
     assert every.misses == 20 and every.skipped == 0
 
 
+def test_absent_scan_runs_the_fallback_cascade_on_every_nth_eager_frame_only():
+    """Without a track the model's fallback cascade runs on every ``every``-th of the first
+    ``after`` frames without a face, and not once the scene is searched one frame in ``every``."""
+    from emoreact.pipeline.aam import HaarDetector
+    from emoreact.pipeline.react import AbsentScan
+
+    det = HaarDetector(1.05, 4, 0.2, 40.0, fallback="haarcascade_frontalface_alt2")
+    pace = AbsentScan(after=10, every=5)
+    used = []
+    for _ in range(30):
+        if pace.due():
+            used.append((pace.misses, pace.detector(det).fallback != ""))
+        pace.seen(False)
+    assert [m for m, fb in used if fb] == [0, 5]
+    assert all(not fb for m, fb in used if m >= 10) and len(used) == 10 + 4
+    pace.seen(True)
+    assert pace.detector(det) == det
+    assert AbsentScan(after=10, every=5).detector(det.primary) == det.primary   # none to add
+
+
 def test_guarded_tracker_paces_its_search_of_an_empty_scene(tiny_models):
     """After ``absent_after`` frames without a face the whole-frame search runs on one frame in
     ``absent_scan_every``; the face is found again at most that many frames late, and with 1

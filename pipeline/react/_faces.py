@@ -223,7 +223,8 @@ class FaceTracks:
         periodic = self.every > 0 and self.frame % self.every == 0
         if len(self.active) < self.max_faces:
             if (not self.active and self.absent.due()) or (self.active and periodic):
-                self._search(gray, out, self._boxes_of(gray, self.model.detector))
+                detector = self.model.detector if self.active else self.absent.detector(self.model.detector)
+                self._search(gray, out, self._boxes_of(gray, detector))
             elif recent and self.active:
                 self._search(gray, out, self._near(gray, recent))
         self.absent.seen(bool(self.active))

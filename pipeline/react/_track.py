@@ -93,6 +93,22 @@ class AbsentScan:
         """Record whether this frame had a face."""
         self.misses = 0 if found else self.misses + 1
 
+    @property
+    def eager(self) -> bool:
+        """Still within the first ``after`` frames without a face (every frame searched)."""
+        return self.misses < self.after
+
+    def detector(self, detector):
+        """The detector for this frame's whole-frame search without a track: the model's own
+        (with its fallback cascade, :attr:`HaarDetector.fallback`) on every ``every``-th of the
+        first ``after`` frames without a face, else the default cascade alone. Where the default
+        finds nothing the fallback runs too, so in an empty scene it would on every scan, and
+        alt2 costs about as much as the default (10 s of an empty 720p scene, then 10 s with a
+        face: 6.7 s without a fallback, 9.3 s with it on every scan, 8.0 s on every eager
+        frame). A face the default misses in one frame it mostly finds in another; the
+        fallback is for the faces it keeps missing (stills: 2 of the 6 real faces it misses)."""
+        return detector if self.eager and self.misses % self.every == 0 else detector.primary
+
 
 class GuardedTracker(AAMTracker):
     """AAM tracking with an adaptive quality threshold, plausibility checks and re-anchoring.
@@ -249,6 +265,8 @@ class GuardedTracker(AAMTracker):
             boxes = self._mine(detector.at_least(gray.shape, side / self.size_ratio)(
                 gray, window, side * self.size_ratio))
         if not len(boxes):     # not where the track is, or no track: the whole frame
+            if prev is None:
+                detector = self.absent.detector(detector)
             boxes = self._boxes_here(gray, self._track_detector(gray, detector))
         if len(boxes) == 0:
             return None, None
