@@ -4,6 +4,7 @@ settings, the fitter's workspace and algorithm classes, the stage function (issu
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -696,7 +697,7 @@ def test_a_fit_flagged_not_converged_is_retried_from_shifted_starts(split, model
             SMALL.replace(retry_shifts=bad)
 
 
-REAL = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"
+REAL = Path(__file__).resolve().parents[2] / "shared" / "faces" / "images"   # as test_faces.py
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/faces is not beside the repository")

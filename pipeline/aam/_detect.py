@@ -10,7 +10,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..errors import InputError
+from ..errors import ConfigError, InputError
 from ._procrustes import align_similarity, apply_similarity
 
 __all__ = ["FALLBACK_CASCADES", "HaarDetector", "detect_faces", "min_face_side", "init_shape_from_box",
@@ -88,7 +88,6 @@ def detect_faces(gray: np.ndarray, *, scale_factor: float = 1.05, min_neighbors:
             return np.zeros((0, 4), np.float32)
         img = img[y0:y1, x0:x1]
     big = max(int(max_side), side) if max_side > 0 else 0
-    boxes = np.zeros((0, 4), np.float32)
     for name in ("haarcascade_frontalface_default",) + ((fallback,) if fallback else ()):
         boxes = _cascade(name).detectMultiScale(img, scaleFactor=scale_factor,
                                                 minNeighbors=min_neighbors,
@@ -118,6 +117,12 @@ class HaarDetector:
     min_size_frac: float
     min_size_max_px: float = 0.0
     fallback: str = ""
+
+    def __post_init__(self) -> None:
+        # the one check of the name (settings, a loaded model): it becomes a file path
+        if self.fallback not in ("",) + FALLBACK_CASCADES:
+            raise ConfigError(f"[fit_aam] fallback_cascade: unknown {self.fallback!r} "
+                              f"(known: \"\" = none, {', '.join(FALLBACK_CASCADES)})")
 
     def __call__(self, gray: np.ndarray, window: tuple[int, int, int, int] | None = None,
                  max_side: float = 0.0) -> np.ndarray:

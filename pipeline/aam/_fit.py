@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import ConfigError, InputError
 from ._algorithms import FitAlgorithm, LevelCost, algorithm_class
 from ._appearance import FeatureImage
-from ._model import AAM
+from ._model import AAM, retry_shift_values
 from ._workspace import FitWorkspace
 
 __all__ = ["FitResult", "estimated_ms", "feature_view", "fit_aam", "from_level", "level_cost",
@@ -335,10 +335,10 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
         raise InputError("fit_aam: init_shape contains NaN or inf")
     if mirror:
         check_mirror(model.n_points)
-    shifts = model.retry_shifts if retry is None else tuple(float(v) for v in retry)
-    if not all(math.isfinite(v) and 0 < v <= 0.5 for v in shifts):
-        raise InputError(f"fit_aam: retry shifts must be fractions in (0, 0.5] of the face's "
-                         f"width, got {list(shifts)}")
+    try:
+        shifts = model.retry_shifts if retry is None else retry_shift_values(retry)
+    except ValueError as exc:
+        raise InputError(f"fit_aam: bad retry shifts: {exc}") from None
     fit = _fit_mirrored_pair if mirror else _fit_levels
     image = np.asarray(image)
     best = _attempt(model, ws, steps, fit, image, s, clip, tol)

@@ -10,6 +10,7 @@ and fitter tables. Root attributes hold the scalars (``diagonal``, ``channels``,
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,7 +21,7 @@ from ..artefacts import check_values, read_artefact, write_artefact
 from ..errors import ArtefactError, ConfigError
 from ..registry import ARTEFACTS
 from ._appearance import FeatureImage, feature_extractor
-from ._detect import FALLBACK_CASCADES, HaarDetector
+from ._detect import HaarDetector
 from ._procrustes import align_similarity, apply_similarity
 from ._warp import Frame, warp_from_frame
 
@@ -176,8 +177,17 @@ class AAM:
     def retry_shifts(self) -> tuple[float, ...]:
         """Start shifts (fractions of the start shape's width) from which a fit flagged not
         converged is retried by default (``[fit_aam] retry_shifts``; models built before it and
-        with it empty fit once)."""
-        return tuple(float(v) for v in self.meta.get("retry_shifts", ()))
+        with it empty fit once).
+
+        Raises
+        ------
+        ConfigError
+            Stored shifts that :func:`retry_shift_values` refuses.
+        """
+        try:
+            return retry_shift_values(self.meta.get("retry_shifts", ()))
+        except ValueError as exc:
+            raise ConfigError(f"[fit_aam] {exc}") from None
 
     @property
     def detector(self) -> HaarDetector:
@@ -398,6 +408,26 @@ def _check_shapes(art: Any, n_scales: int) -> None:
             bind(dims, f"scale{i}/{name}", want)
 
 
+def retry_shift_values(values: Any) -> tuple[float, ...]:
+    """``values`` as retry shifts: at most 16 fractions in (0, 0.5] of a start shape's width.
+
+    Raises
+    ------
+    ValueError
+        Not a list of such numbers (the message names ``retry_shifts``).
+    """
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
+        raise ValueError(f"retry_shifts must be a list of fractions in (0, 0.5], got {values!r}")
+    if len(values) > 16:
+        raise ValueError(f"retry_shifts must be a list of at most 16 shifts, got {len(values)}")
+    for j, v in enumerate(values):
+        if (isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v)
+                or not 0 < v <= 0.5):
+            raise ValueError(f"retry_shifts[{j}] must be a fraction in (0, 0.5] of the face's "
+                             f"width, got {v!r}")
+    return tuple(float(v) for v in values)
+
+
 def load_aam(path: str | Path) -> AAM:
     """Read an ``aam`` artefact written by :func:`save_aam`.
 
@@ -434,12 +464,9 @@ def load_aam(path: str | Path) -> AAM:
                     # files from before feature AAMs have neither attribute: grey, frame-sized
                     features=str(a["features"]) if "features" in a else "grey",
                     image_diagonal=float(a["image_diagonal"]) if "image_diagonal" in a else 0.0)
-        model.extractor                                   # an unknown feature name fails here
-        shifts = model.retry_shifts                       # so do retry shifts that are not numbers
-        if not all(math.isfinite(v) and 0 < v <= 0.5 for v in shifts):
-            raise ValueError(f"retry_shifts {list(shifts)} outside (0, 0.5]")
-        if model.detector.fallback not in ("",) + FALLBACK_CASCADES:
-            raise ValueError(f"unknown fallback cascade {model.detector.fallback!r}")
+        model.extractor                                   # an unknown feature name fails here,
+        model.retry_shifts                                # so do bad retry shifts
+        model.detector                                    # and an unknown fallback cascade
     except KeyError as exc:
         raise ArtefactError(f"{art.path}: incomplete AAM artefact (missing {exc})") from None
     except ConfigError as exc:

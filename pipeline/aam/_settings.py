@@ -9,7 +9,8 @@ from ..errors import ConfigError
 from ..settings import Settings
 from ._algorithms import ALGORITHMS
 from ._appearance import FEATURES
-from ._detect import FALLBACK_CASCADES, HaarDetector
+from ._detect import HaarDetector
+from ._model import retry_shift_values
 
 __all__ = ["FitAAMSettings"]
 
@@ -185,12 +186,10 @@ class FitAAMSettings(Settings):
                               f"shift sd], got {spread!r}")
         for j, v in enumerate(spread):
             self.check_number("sdm_spread", 0.0, value=v, what=f"[fit_aam] sdm_spread[{j}]")
-        shifts = self.retry_shifts
-        if not isinstance(shifts, tuple) or len(shifts) > 16:
-            raise ConfigError(f"[fit_aam] retry_shifts must be a list of at most 16 shifts, got {shifts!r}")
-        for j, v in enumerate(shifts):
-            self.check_number("retry_shifts", 0.0, 0.5, lo_open=True, value=v,
-                              what=f"[fit_aam] retry_shifts[{j}]")
+        try:
+            retry_shift_values(self.retry_shifts)
+        except ValueError as exc:
+            raise ConfigError(f"[fit_aam] {exc}") from None
         cands = self.candidates
         bad = [a for a in cands if a not in ALGORITHMS] if isinstance(cands, tuple) else cands
         if bad or not cands:
@@ -199,9 +198,7 @@ class FitAAMSettings(Settings):
         self.check_number("scale_factor", 1.0, lo_open=True)
         self.check_number("min_size_frac", 0.0, 1.0)
         self.check_number("min_size_max_px", 0.0)
-        if self.fallback_cascade not in ("",) + FALLBACK_CASCADES:
-            raise ConfigError(f"[fit_aam] fallback_cascade: unknown {self.fallback_cascade!r} "
-                              f"(known: \"\" = none, {', '.join(FALLBACK_CASCADES)})")
+        self.detector                        # HaarDetector refuses an unknown fallback cascade
         self.plan_names()                     # a typo never rebuilds or replaces an artefact
 
     # -- derived views ----------------------------------------------------------------------------
