@@ -319,17 +319,38 @@ def summarise(pools: dict, truth: np.ndarray, base: str) -> dict:
     return out
 
 
-def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict, peers: dict,
-             pools: dict, base_feat: str, caps: dict) -> dict:
-    """One evaluation (a fold or the split): build on ev["train"] (+ ev["val"]), test on ev["test"]."""
-    from emoreact.pipeline import aam
+def augmented_training(ds, train: np.ndarray, cfg_all: dict):
+    """The fold's training faces with their augmented copies, as every fold model is built on
+    (``[prepare] augment`` copies, ``default_rng(5)``)."""
     from emoreact.pipeline.augment import augment_faces
     from emoreact.pipeline.faces import PrepareSettings
 
     prep = PrepareSettings.from_config(cfg_all["prepare"])
+    return augment_faces(ds.select(train), settings=prep, rng=np.random.default_rng(5))
+
+
+def fold_model(ds, train_ds, val: np.ndarray, cfg_all: dict, features: str | None = None):
+    """The AAM of one evaluation: built on ``train_ds`` (:func:`augmented_training`) with the
+    real-face settings (``features`` overriding ``[fit_aam] features``), ``val`` rows of ``ds``
+    as its validation faces, ``default_rng(3)``."""
+    from emoreact.pipeline import aam
+
+    fa = aam.FitAAMSettings.from_config(cfg_all["fit_aam"])
+    if features is not None:
+        fa = fa.replace(features=features)
+    return aam.build_aam(train_ds.images, train_ds.landmarks, fa, np.random.default_rng(3),
+                         val_images=ds.images[val] if len(val) else None,
+                         val_landmarks=ds.landmarks[val] if len(val) else None)
+
+
+def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict, peers: dict,
+             pools: dict, base_feat: str, caps: dict) -> dict:
+    """One evaluation (a fold or the split): build on ev["train"] (+ ev["val"]), test on ev["test"]."""
+    from emoreact.pipeline import aam
+
     tr, va, te = ev["train"], ev["val"], ev["test"]
     te = te[np.isfinite(boxes[te, 0])]
-    train_ds = augment_faces(ds.select(tr), settings=prep, rng=np.random.default_rng(5))
+    train_ds = augmented_training(ds, tr, cfg_all)
     info = {"train_faces": int(len(tr)), "train_faces_augmented": int(train_ds.n),
             "train_subjects": int(len(np.unique(ds.subject[tr]))), "val_faces": int(len(va)),
             "val_subjects": int(len(np.unique(ds.subject[va]))), "test_faces": int(len(ev["test"])),
@@ -340,10 +361,7 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
     fa = aam.FitAAMSettings.from_config(cfg_all["fit_aam"])
     for feat in features:
         t0 = time.perf_counter()
-        model = aam.build_aam(train_ds.images, train_ds.landmarks, fa.replace(features=feat),
-                              np.random.default_rng(3),
-                              val_images=ds.images[va] if len(va) else None,
-                              val_landmarks=ds.landmarks[va] if len(va) else None)
+        model = fold_model(ds, train_ds, va, cfg_all, feat)
         build_s = time.perf_counter() - t0
         pred = np.zeros((len(te), 68, 2))
         ms = np.zeros(len(te))
