@@ -26,7 +26,10 @@ Steps (single-threaded BLAS):
    - ``synthetic+real_levels``: plus the real copies with a transferred level, labelled with it
      (the other real rows only enter their person's baseline);
    - ``synthetic+real_neutral``: plus every real row without a transferred level labelled 3,
-     the augmentation's own assumption about its source faces.
+     the augmentation's own assumption about its source faces;
+   - ``synthetic+real_levels_in_sample``: as ``synthetic+real_levels``, but the training rows
+     as the test fold's model fits them, a model built on those very faces -- what a recipe
+     fitting the real faces with the shipped AAM, built on all of them, would train on.
 4. Metrics: synthetic held-out MAE (the data set's test split); on the held-out real fold,
    every row read against its person's median (a person is a John of ``examples/johns``, the
    video, or else one face: a group photograph's faces are different people), the MAE and
@@ -46,7 +49,6 @@ Steps (single-threaded BLAS):
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -63,11 +65,13 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _peers import REAL, RESULTS  # noqa: E402
-from bench_emotion_seeds import emoreact, spread  # noqa: E402
+from bench_emotion_seeds import (emoreact, react_both, spread, video_spreads,  # noqa: E402
+                                 write_report)
 from bench_real_faces import (K_FOLDS, OVERLAY, VIDEO, _attr, assign_folds,  # noqa: E402
-                              augmented_training, fold_model, hold_out_val, r4, reaction_summary, run_react)
+                              augmented_training, fold_model, hold_out_val, r4)
 
-VARIANTS = ("synthetic", "synthetic+real_levels", "synthetic+real_neutral")
+VARIANTS = ("synthetic", "synthetic+real_levels", "synthetic+real_neutral",
+            "synthetic+real_levels_in_sample")
 NEUTRAL = 3.0
 #: Real smiles, judged by eye (stop 24) on the photographs of the four people of dlib's
 #: examples/johns whose 11 faces include both: 1 smiling (a visible smile), 0 not smiling (neutral
@@ -133,20 +137,27 @@ def real_fits(copies: int) -> tuple[dict, dict]:
     fold = assign_folds(ds.subject, K_FOLDS)
     fa = aam.FitAAMSettings.from_config(cfg["fit_aam"])
     prep = replace(PrepareSettings.from_config(cfg["prepare"]), augment=copies)
-    parts: dict[str, list] = {k: [] for k in ("features", "features_true", "level", "subject", "fold", "detected",
-                                              "converged", "nme", "transferred", "video_person",
-                                              "person", "smile")}
+    parts: dict[str, list] = {k: [] for k in (
+        "features", "features_true", "level", "subject", "fold", "detected", "converged", "nme",
+        "transferred", "video_person", "person", "smile")}
     names = None
+    copies_of = [augment_faces(ds.select(np.flatnonzero(fold == k)), settings=prep,
+                               rng=np.random.default_rng(50 + k)) for k in range(K_FOLDS)]
+    # fits of the OTHER folds' copies by each fold's model: in-sample, like a shipped model's fits
+    # of the faces it was built from
+    in_sample: list[list] = [[None] * K_FOLDS for _ in range(K_FOLDS)]
     for k in range(K_FOLDS):
         t0 = time.perf_counter()
         tr, va = hold_out_val(ds.subject, np.flatnonzero(fold != k), np.random.default_rng(100 + k))
         model = fold_model(ds, augmented_training(ds, tr, cfg), va, cfg)
+        for j in range(K_FOLDS):
+            f = aam.build_and_fit(dataset=copies_of[j], settings=fa,
+                                  rng_build=np.random.default_rng(0), model=model).arrays
+            in_sample[k][j] = f
         rows = np.flatnonzero(fold == k)
-        test = augment_faces(ds.select(rows), settings=prep, rng=np.random.default_rng(50 + k))
-        fit = aam.build_and_fit(dataset=test, settings=fa, rng_build=np.random.default_rng(0),
-                                model=model)
-        a = fit.arrays
-        names = fit.feature_names
+        test = copies_of[k]
+        a = in_sample[k][k]  # the fold's own copies: faces this model never saw
+        names = aam.shape_features(test.landmarks[:1].astype(np.float32))[1]
         source = np.concatenate([rows, np.repeat(rows, copies)])  # augment_faces' row order
         parts["features"].append(a["features"])
         # the same faces' features from their own points (dlib's; exact for a transferred copy)
@@ -163,9 +174,13 @@ def real_fits(copies: int) -> tuple[dict, dict]:
         original = np.arange(test.n) < rows.size  # a smile label is the photograph's, not a copy's
         parts["smile"].append(np.where(original, [smile_label(str(n)) for n in ds.names[source]],
                                        np.nan))
-        log(f"real fold {k}: {test.n} rows fitted in {time.perf_counter() - t0:.0f} s")
+        log(f"real fold {k}: model built, {K_FOLDS * test.n} rows fitted in "
+            f"{time.perf_counter() - t0:.0f} s")
     R = {key: np.concatenate(v) for key, v in parts.items()}
     R["subject"] = np.unique(R.pop("person"), return_inverse=True)[1]  # baseline per person
+    for key in ("features", "detected", "converged"):  # [k] = every row as fold k's model fits it
+        R[f"{key}_by_model"] = np.stack([
+            np.concatenate([in_sample[k][j][key] for j in range(K_FOLDS)]) for k in range(K_FOLDS)])
     R["names"] = names
     det = R["detected"]
     info = {"faces": int(ds.n), "copies_per_face": copies, "rows": int(det.size),
@@ -188,12 +203,18 @@ def training_rows(S: dict, R: dict, variant: str, test_fold: int) -> dict:
     if variant == "synthetic+real_neutral":
         level[~R["transferred"]] = NEUTRAL
     off = int(np.max(S["subject"])) + 1000
-    return {"features": np.concatenate([S["features"], R["features"]]),
+    feats, det, conv = R["features"], R["detected"], R["converged"]
+    if variant.endswith("_in_sample"):  # training rows as the test fold's model fits them
+        train = R["fold"] != test_fold
+        feats = np.where(train[:, None], R["features_by_model"][test_fold], feats)
+        det = np.where(train, R["detected_by_model"][test_fold], det)
+        conv = np.where(train, R["converged_by_model"][test_fold], conv)
+    return {"features": np.concatenate([S["features"], feats]),
             "level": np.concatenate([S["level"], level]),
             "subject": np.concatenate([S["subject"], R["subject"] + off]),
             "split": np.concatenate([S["split"], np.where(R["fold"] == test_fold, 2, 0)]),
-            "detected": np.concatenate([S["detected"], R["detected"]]),
-            "converged": np.concatenate([S["converged"], R["converged"]])}
+            "detected": np.concatenate([S["detected"], det]),
+            "converged": np.concatenate([S["converged"], conv])}
 
 
 def real_metrics(model, R: dict, test_fold: int, key: str = "features") -> dict:
@@ -225,7 +246,8 @@ def real_metrics(model, R: dict, test_fold: int, key: str = "features") -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=6, help="train seeds 0..N-1 (default 6)")
-    ap.add_argument("--copies", type=int, default=8, help="augmented copies per real face (default 8)")
+    ap.add_argument("--copies", type=int, default=8,
+                    help="augmented copies per real face (default 8)")
     ap.add_argument("--json", type=Path, default=RESULTS / "bench_emotion_fitted.json")
     args = ap.parse_args()
     if args.seeds < 1 or args.copies < 1:
@@ -281,23 +303,10 @@ def main() -> None:
                     if k == video_fold:
                         out["held_out_mae"] = r4(np.mean(np.abs(m.test["pred"][syn]
                                                                 - m.test["level"][syn])))
-                        path = trained.write(work / f"model_{seed}_{VARIANTS.index(variant)}.h5", seed=seed)
-                        info, h5, tmp = run_react(VIDEO, None, ("--model", str(path)))
-                        if h5 is None:
-                            raise SystemExit(f"bench_emotion_fitted: react failed: {info.get('error')}")
-                        s = reaction_summary(h5, info["wall_s"], None)
-                        out["real_video"] = {key: s[key] for key in (
-                            "trusted_of_face_frames", "smoothed_level_mean", "smoothed_level_sd",
-                            "gestures", "gesture_kinds")}
-                        shutil.rmtree(tmp, ignore_errors=True)
-                        info, h5, tmp = run_react(synthetic, None, ("--aam", str(data / "aam.h5"),
-                                                                    "--model", str(path)))
-                        if h5 is None:
-                            raise SystemExit(f"bench_emotion_fitted: react failed: {info.get('error')}")
-                        s = reaction_summary(h5, info["wall_s"], None)
-                        out["synthetic_video"] = {key: s.get(key) for key in (
-                            "mae_vs_truth", "gestures", "gesture_kinds")}
-                        shutil.rmtree(tmp, ignore_errors=True)
+                        path = trained.write(work / f"model_{seed}_{VARIANTS.index(variant)}.h5",
+                                             seed=seed)
+                        out["real_video"], out["synthetic_video"] = react_both(
+                            path, synthetic, data / "aam.h5", who="bench_emotion_fitted")
                 if variant == "synthetic":  # no real rows in training: one network reads every fold
                     real = [real_metrics(m, R, k) for k in range(K_FOLDS)]
                     exact = [real_metrics(m, R, k, "features_true") for k in range(K_FOLDS)]
@@ -329,17 +338,9 @@ def main() -> None:
                                              for r in rows]),
             "own_points_smile_auc": spread([r[v]["real_held_out_own_points"]["smile_auc"]
                                             for r in rows]),
-            "real_video_gestures": spread([r[v]["real_video"]["gestures"] for r in rows]),
-            "real_video_level_sd": spread([r[v]["real_video"]["smoothed_level_sd"] for r in rows]),
-            "real_video_trusted": spread([r[v]["real_video"]["trusted_of_face_frames"] for r in rows]),
-            "synthetic_video_mae": spread([r[v]["synthetic_video"]["mae_vs_truth"] for r in rows]),
-            "synthetic_video_gestures": spread([r[v]["synthetic_video"]["gestures"] for r in rows])}
+            **video_spreads([r[v] for r in rows])}
     report["summary"] = summary
-    report["seconds"] = round(time.perf_counter() - t_start, 1)
-    text = json.dumps(report, indent=1)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(text + "\n")
-    print(text)
+    write_report(report, args.json, t_start)
 
 
 if __name__ == "__main__":

@@ -85,6 +85,51 @@ def spread(values: list[float | int | None]) -> dict:
     return {"mean": r4(v.mean()), "sd": r4(v.std()), "min": r4(v.min()), "max": r4(v.max())}
 
 
+def react_both(model: Path, synthetic: Path, synthetic_aam: Path, conf: Path | None = None,
+               who: str = "bench_emotion_seeds") -> tuple[dict, dict]:
+    """``emoreact react`` of the real test video (shipped real-face AAM) and of the synthetic
+    video (``--aam synthetic_aam``), each with ``--model model``: (real, synthetic) summaries."""
+    out = []
+    for video, extra, keys in (
+            (VIDEO, (), ("trusted_of_face_frames", "smoothed_level_mean", "smoothed_level_sd",
+                         "gestures", "gesture_kinds")),
+            (synthetic, ("--aam", str(synthetic_aam)),
+             ("mae_vs_truth", "trusted_of_face_frames", "gestures", "gesture_kinds"))):
+        info, h5, tmp = run_react(video, conf, (*extra, "--model", str(model)))
+        if h5 is None:
+            raise SystemExit(f"{who}: react of {video.name} with {model.name} failed: "
+                             f"{info.get('error')}")
+        s = reaction_summary(h5, info["wall_s"], None)
+        shutil.rmtree(tmp, ignore_errors=True)
+        out.append({key: s.get(key) for key in keys})
+    return out[0], out[1]
+
+
+def video_spreads(rows: list[dict]) -> dict:
+    """Spreads over seeds of :func:`react_both`'s figures, ``rows`` each holding ``real_video``
+    and ``synthetic_video``."""
+    kinds = [r["real_video"]["gesture_kinds"] for r in rows]
+    return {
+        "real_video_gestures": spread([r["real_video"]["gestures"] for r in rows]),
+        "real_video_sad_gestures": spread([k.count("sad") for k in kinds]),
+        "real_video_happy_gestures": spread([k.count("happy") for k in kinds]),
+        "real_video_level_mean": spread([r["real_video"]["smoothed_level_mean"] for r in rows]),
+        "real_video_level_sd": spread([r["real_video"]["smoothed_level_sd"] for r in rows]),
+        "real_video_trusted": spread([r["real_video"]["trusted_of_face_frames"] for r in rows]),
+        "synthetic_video_mae": spread([r["synthetic_video"]["mae_vs_truth"] for r in rows]),
+        "synthetic_video_gestures": spread([r["synthetic_video"]["gestures"] for r in rows]),
+    }
+
+
+def write_report(report: dict, path: Path, t0: float) -> None:
+    """Add the run's seconds, write the JSON to ``path`` and print it."""
+    report["seconds"] = round(time.perf_counter() - t0, 1)
+    text = json.dumps(report, indent=1)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text + "\n")
+    print(text)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=6, help="train seeds 0..N-1 (default 6)")
@@ -132,23 +177,8 @@ def main() -> None:
             with h5py.File(model, "r") as f:
                 metrics = _attr(f.attrs["metrics"])
             row: dict = {"seed": k, "model": model.name, "held_out_mae": r4(metrics["test"]["mae"])}
-            info, h5, tmp = run_react(VIDEO, conf, ("--model", str(model)))
-            if h5 is None:
-                raise SystemExit(f"bench_emotion_seeds: react failed for seed {k}: {info.get('error')}")
-            real = reaction_summary(h5, info["wall_s"], None)
-            row["real_video"] = {key: real[key] for key in (
-                "trusted_of_face_frames", "smoothed_level_mean", "smoothed_level_sd", "gestures",
-                "gesture_kinds")}
-            shutil.rmtree(tmp, ignore_errors=True)
-            info, h5, tmp = run_react(synthetic, conf, ("--aam", str(data / "aam.h5"),
-                                                        "--model", str(model)))
-            if h5 is None:
-                raise SystemExit(f"bench_emotion_seeds: react of the synthetic video failed for "
-                                 f"seed {k}: {info.get('error')}")
-            syn = reaction_summary(h5, info["wall_s"], None)
-            row["synthetic_video"] = {key: syn.get(key) for key in (
-                "mae_vs_truth", "trusted_of_face_frames", "gestures", "gesture_kinds")}
-            shutil.rmtree(tmp, ignore_errors=True)
+            row["real_video"], row["synthetic_video"] = react_both(model, synthetic,
+                                                                  data / "aam.h5", conf)
             log(f"seed {k}: held-out MAE {row['held_out_mae']}, real video "
                 f"{row['real_video']['gestures']} gestures {row['real_video']['gesture_kinds']}, "
                 f"synthetic MAE {row['synthetic_video']['mae_vs_truth']}")
@@ -156,24 +186,9 @@ def main() -> None:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     rows = report["per_seed"]
-    kinds = [r["real_video"]["gesture_kinds"] for r in rows]
-    report["summary"] = {
-        "held_out_mae": spread([r["held_out_mae"] for r in rows]),
-        "real_video_gestures": spread([r["real_video"]["gestures"] for r in rows]),
-        "real_video_sad_gestures": spread([k.count("sad") for k in kinds]),
-        "real_video_happy_gestures": spread([k.count("happy") for k in kinds]),
-        "real_video_level_mean": spread([r["real_video"]["smoothed_level_mean"] for r in rows]),
-        "real_video_level_sd": spread([r["real_video"]["smoothed_level_sd"] for r in rows]),
-        "real_video_trusted": spread([r["real_video"]["trusted_of_face_frames"] for r in rows]),
-        "synthetic_video_mae": spread([r["synthetic_video"]["mae_vs_truth"] for r in rows]),
-        "synthetic_video_gestures": spread([r["synthetic_video"]["gestures"] for r in rows]),
-    }
-    report["seconds"] = round(time.perf_counter() - t0, 1)
-    text = json.dumps(report, indent=1)
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(text + "\n")
-    print(text)
-
+    report["summary"] = {"held_out_mae": spread([r["held_out_mae"] for r in rows]),
+                         **video_spreads(rows)}
+    write_report(report, args.json, t0)
 
 if __name__ == "__main__":
     main()
