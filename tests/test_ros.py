@@ -265,6 +265,36 @@ def test_reaction_bag_errors(tmp_path, reacted):
         ros.read_bag(tmp_path / "keep")
 
 
+@pytest.mark.parametrize("key,value,said", [
+    ("smoothed_level", np.inf, "smoothed_level has 1 values outside"),
+    ("raw_level", 7.5, "raw_level has 1 values outside"),
+    ("hoap3/q", np.nan, "hoap3/q has non-finite"),
+])
+def test_a_damaged_level_or_command_is_refused_not_published(tmp_path, reacted, key, value, said):
+    """A reaction.h5 whose level is outside 1..5 (NaN stays: a frame without a face) or whose
+    joint plan is not a number is refused by name before a bag could carry it to a robot."""
+    import shutil
+
+    import h5py
+
+    damaged = tmp_path / "reaction.h5"
+    shutil.copyfile(reacted[1], damaged)
+    with h5py.File(damaged, "r+") as f:
+        d = f[key]
+        v = d[()]
+        v.flat[1] = value
+        d[...] = v
+    with pytest.raises(ArtefactError, match=said):
+        ros.ReactionRecord.from_h5(damaged)
+    ok = tmp_path / "ok.h5"  # a NaN level is a frame without a face: read as such
+    shutil.copyfile(reacted[1], ok)
+    with h5py.File(ok, "r+") as f:
+        v = f["smoothed_level"][()]
+        v[1] = np.nan
+        f["smoothed_level"][...] = v
+    assert np.isnan(ros.ReactionRecord.from_h5(ok).smoothed[1])
+
+
 def test_failed_write_keeps_the_old_bag(tmp_path):
     msg = ros.float32(1.0)
     good = ros.RosBag([ros.BagMessage("/x", ros.FLOAT32_TYPE, 0, msg)])

@@ -64,7 +64,9 @@ class ReactSettings(Settings):
         Occlusion gate: a face frame whose fit residual is above this many times the face's
         median residual is untrusted (0 = off, <= 100; :func:`~emoreact.pipeline.react.fit_outliers`).
     onset_s : float
-        A gesture starts after this long a run of trusted frames calling for it, s.
+        A gesture starts after this long a run of trusted frames calling for it, s (0.5: the
+        robot answers macro-expressions, 0.5-4 s, and not briefer facial movements such as
+        micro-expressions or a talker's brow flashes).
     faces : {"largest", "all"}
         ``"largest"``: one track of the largest face (:class:`GuardedTracker`); ``"all"``: every
         face, each its own track with a stable id and its own level trace (:class:`FaceTracks`).
@@ -119,7 +121,7 @@ class ReactSettings(Settings):
     absent_scan_every: int = 5
     max_novelty: float = 4.0
     max_residual_ratio: float = 2.0
-    onset_s: float = 0.2
+    onset_s: float = 0.5
     faces: str = "largest"
     person: str = "largest"
     max_faces: int = 4

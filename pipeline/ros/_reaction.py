@@ -185,6 +185,18 @@ class ReactionRecord:
         if t.size > 1 and not np.all(np.diff(t) > 0):
             raise InputError(f"{video}: frame times are not strictly increasing")
         lo, hi = (float(b) for b in band)
+        # what the bag publishes must be a level or "no reading" (NaN, a frame without a face),
+        # and a joint or servo command a number: anything else is a damaged file, refused here
+        # rather than sent to a robot
+        for key in ("smoothed_level", "raw_level"):
+            v = np.asarray(a[key], dtype=np.float64)
+            bad = ~np.isnan(v) & ~((v >= 1.0) & (v <= 5.0))
+            if bad.any():
+                raise InputError(f"{video}: {key} has {int(bad.sum())} values outside [1, 5] "
+                                 f"(first at frame {int(np.flatnonzero(bad)[0])})")
+        for key in ("hoap3/q", "hoap3/qd", "hoap3/qdd", "xinren/servos"):
+            if not np.all(np.isfinite(np.asarray(a[key], dtype=np.float64))):
+                raise InputError(f"{video}: {key} has non-finite values")
         probs = a.get("expression/probabilities")
         return cls(time=t, expression=None if probs is None else np.asarray(probs, np.float32),
                    expression_classes=tuple(str(c) for c in classes),
