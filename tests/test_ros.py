@@ -286,7 +286,14 @@ def test_a_damaged_level_or_command_is_refused_not_published(tmp_path, reacted, 
         d[...] = v
     with pytest.raises(ArtefactError, match=said):
         ros.ReactionRecord.from_h5(damaged)
-    ok = tmp_path / "ok.h5"  # a NaN level is a frame without a face: read as such
+
+
+def test_a_nan_level_is_read_as_a_frame_without_a_reading(tmp_path, reacted):
+    import shutil
+
+    import h5py
+
+    ok = tmp_path / "reaction.h5"
     shutil.copyfile(reacted[1], ok)
     with h5py.File(ok, "r+") as f:
         v = f["smoothed_level"][()]

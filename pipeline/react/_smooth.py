@@ -18,14 +18,11 @@ import math
 
 import numpy as np
 
+from ..emotion._network import LEVEL_MAX, LEVEL_MIN  # the network's scale: one definition
 from ..errors import ConfigError, InputError
 from ._settings import SMOOTHERS, ReactSettings
 
 __all__ = ["SMOOTHERS", "kalman_level", "exponential_level", "smooth_level"]
-
-#: Names accepted by ``[react] smoothing``.
-
-LEVEL_MIN, LEVEL_MAX = 1.0, 5.0
 
 
 def _check(raw: np.ndarray, fps: float) -> np.ndarray:

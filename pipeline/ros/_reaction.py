@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from ..emotion._network import LEVEL_MAX, LEVEL_MIN
 from ..errors import ArtefactError, InputError
 from ._bag import BagMessage, RosBag
 from ._messages import (EXPRESSION_TYPE, FLOAT32_TYPE, JOINT_TRAJECTORY_TYPE, expression, float32,
@@ -190,9 +191,10 @@ class ReactionRecord:
         # rather than sent to a robot
         for key in ("smoothed_level", "raw_level"):
             v = np.asarray(a[key], dtype=np.float64)
-            bad = ~np.isnan(v) & ~((v >= 1.0) & (v <= 5.0))
+            bad = ~np.isnan(v) & ~((v >= LEVEL_MIN) & (v <= LEVEL_MAX))
             if bad.any():
-                raise InputError(f"{video}: {key} has {int(bad.sum())} values outside [1, 5] "
+                raise InputError(f"{video}: {key} has {int(bad.sum())} values outside "
+                                 f"[{LEVEL_MIN:g}, {LEVEL_MAX:g}] "
                                  f"(first at frame {int(np.flatnonzero(bad)[0])})")
         for key in ("hoap3/q", "hoap3/qd", "hoap3/qdd", "xinren/servos"):
             if not np.all(np.isfinite(np.asarray(a[key], dtype=np.float64))):
