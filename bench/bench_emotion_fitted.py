@@ -140,9 +140,8 @@ def real_fits(copies: int) -> tuple[dict, dict]:
     fa = aam.FitAAMSettings.from_config(cfg["fit_aam"])
     prep = replace(PrepareSettings.from_config(cfg["prepare"]), augment=copies)
     parts: dict[str, list] = {k: [] for k in (
-        "features", "features_true", "level", "subject", "fold", "detected", "converged", "nme",
+        "features", "features_true", "level", "fold", "detected", "converged", "nme",
         "transferred", "video_person", "person", "smile")}
-    names = None
     copies_of = [augment_faces(ds.select(np.flatnonzero(fold == k)), settings=prep,
                                rng=np.random.default_rng(50 + k)) for k in range(K_FOLDS)]
     # fits of the OTHER folds' copies by each fold's model: in-sample, like a shipped model's fits
@@ -159,13 +158,11 @@ def real_fits(copies: int) -> tuple[dict, dict]:
         rows = np.flatnonzero(fold == k)
         test = copies_of[k]
         a = in_sample[k][k]  # the fold's own copies: faces this model never saw
-        names = aam.shape_features(test.landmarks[:1].astype(np.float32))[1]
         source = np.concatenate([rows, np.repeat(rows, copies)])  # augment_faces' row order
         parts["features"].append(a["features"])
         # the same faces' features from their own points (dlib's; exact for a transferred copy)
         parts["features_true"].append(aam.shape_features(test.landmarks.astype(np.float32))[0])
         parts["level"].append(np.asarray(a["level"], np.float64))
-        parts["subject"].append(np.asarray(a["subject"]))
         parts["fold"].append(np.full(test.n, k))
         parts["detected"].append(a["detected"])
         parts["converged"].append(a["converged"])
@@ -179,11 +176,12 @@ def real_fits(copies: int) -> tuple[dict, dict]:
         log(f"real fold {k}: model built, {K_FOLDS * test.n} rows fitted in "
             f"{time.perf_counter() - t0:.0f} s")
     R = {key: np.concatenate(v) for key, v in parts.items()}
-    R["subject"] = np.unique(R.pop("person"), return_inverse=True)[1]  # baseline per person
+    R["subject"] = np.unique(R.pop("person"), return_inverse=True)[1]  # baseline per person,
+    # not the importer's subject groups
     for key in ("features", "detected", "converged"):  # [k] = every row as fold k's model fits it
         R[f"{key}_by_model"] = np.stack([
             np.concatenate([in_sample[k][j][key] for j in range(K_FOLDS)]) for k in range(K_FOLDS)])
-    R["names"] = names
+    R["names"] = list(aam.FEATURE_NAMES)
     det = R["detected"]
     info = {"faces": int(ds.n), "copies_per_face": copies, "rows": int(det.size),
             "detected": r4(det.mean()), "converged_of_detected": r4(R["converged"][det].mean()),
@@ -222,7 +220,9 @@ def training_rows(S: dict, R: dict, variant: str, test_fold: int) -> dict:
 def real_metrics(model, R: dict, test_fold: int, key: str = "features") -> dict:
     """The network on the held-out real fold, each row read against its person's median, from
     the fitted landmarks (``key="features"``) or the faces' own (``"features_true"``)."""
+    from emoreact.pipeline.emotion import feature_baseline
     from emoreact.pipeline.emotion._data import subject_baselines
+    from emoreact.pipeline.react import ReactSettings
 
     ok = (R["fold"] == test_fold) & R["detected"] & R["converged"]
     base = subject_baselines(R[key], R["subject"], ok)
@@ -230,23 +230,16 @@ def real_metrics(model, R: dict, test_fold: int, key: str = "features") -> dict:
                          baseline=np.where(np.isfinite(base), base, 0.0))
     t = ok & R["transferred"]
     n = ok & ~R["transferred"]
-    # judged smiles: within each person, is a smiling face read above a not-smiling one?
-    won = pairs = 0.0
-    for p in np.unique(R["subject"][ok & np.isfinite(R["smile"])]):
-        rows = ok & (R["subject"] == p)
-        yes, no = pred[rows & (R["smile"] == 1)], pred[rows & (R["smile"] == 0)]
-        diff = yes[:, None] - no[None, :]
-        won += float(np.sum(diff > 0) + 0.5 * np.sum(diff == 0))
-        pairs += diff.size
-    # the same smiles against the person's own non-smiling photographs (react's neutral for a
-    # person who is mostly neutral): the level they read at, and how many the novelty gate drops
-    from emoreact.pipeline.emotion import feature_baseline
-    from emoreact.pipeline.react import ReactSettings
-
-    level_sum = n_smiles = untrusted = 0.0
+    # judged smiles, within each person: is a smiling face read above a not-smiling one (against
+    # the person's median), and at what level does it read, and is it trusted, against the
+    # person's own non-smiling photographs (react's neutral for someone mostly neutral)?
+    won = pairs = level_sum = n_smiles = untrusted = 0.0
     for p in np.unique(R["subject"][ok & np.isfinite(R["smile"])]):
         rows = ok & (R["subject"] == p)
         yes, no = rows & (R["smile"] == 1), rows & (R["smile"] == 0)
+        diff = pred[yes][:, None] - pred[no][None, :]
+        won += float(np.sum(diff > 0) + 0.5 * np.sum(diff == 0))
+        pairs += diff.size
         if not (yes.any() and no.any()):
             continue
         neutral = feature_baseline(R[key][no])
@@ -308,28 +301,27 @@ def main() -> None:
             row: dict = {"seed": seed}
             for variant in VARIANTS:
                 folds = [video_fold] if variant == "synthetic" else list(range(K_FOLDS))
-                real, exact, out = [], [], {}
+                out, nets = {}, {}
                 for k in folds:
                     A = training_rows(S, R, variant, k)
                     splits = splits_from_arrays(A["features"], A["level"], A["subject"], A["split"],
                                                 A["detected"], A["converged"], names)
                     trained = train_emotion(features=splits, settings=settings,
                                             rng=stream(seed, "train"))
-                    m = trained.model
-                    syn = m.test["row"] < S["features"].shape[0]
-                    real.append(real_metrics(m, R, k))
-                    exact.append(real_metrics(m, R, k, "features_true"))
+                    m = nets[k] = trained.model
                     if k == video_fold:
+                        syn = m.test["row"] < S["features"].shape[0]
                         out["held_out_mae"] = r4(np.mean(np.abs(m.test["pred"][syn]
                                                                 - m.test["level"][syn])))
                         path = trained.write(work / f"model_{seed}_{VARIANTS.index(variant)}.h5",
                                              seed=seed)
                         out["real_video"], out["synthetic_video"] = react_both(
                             path, synthetic, data / "aam.h5", who="bench_emotion_fitted")
-                if variant == "synthetic":  # no real rows in training: one network reads every fold
-                    real = [real_metrics(m, R, k) for k in range(K_FOLDS)]
-                    exact = [real_metrics(m, R, k, "features_true") for k in range(K_FOLDS)]
-                for name, res in (("real_held_out", real), ("real_held_out_own_points", exact)):
+                # each real fold read by the network that never saw it (the synthetic-only one,
+                # trained once, by that one network)
+                for name, feats in (("real_held_out", "features"),
+                                    ("real_held_out_own_points", "features_true")):
+                    res = [real_metrics(nets.get(k, m), R, k, feats) for k in range(K_FOLDS)]
                     out[name] = {key: r4(np.mean([r[key] for r in res]))
                                  for key in ("levels_mae", "levels_r", "untransferred_mae_vs_3")}
                     pairs = sum(r["smile_pairs"] for r in res)
