@@ -749,3 +749,25 @@ def test_a_model_with_damaged_retry_or_fallback_settings_is_refused(split, model
             aam.load_aam(tmp_path / "bad.h5")
     with pytest.raises(InputError, match="retry shifts"):
         aam.fit_aam(model, ds.images[te[0]], ds.landmarks[te[0]], retry=(float("nan"),))
+
+
+def test_fit_of_the_finest_levels_only_skips_the_coarse_ones(split, model):
+    """``levels=1`` runs only the finest level (a tracked start is already within its reach):
+    the coarse level does no iteration, the fit still recovers the face from a start near it,
+    and ``levels`` of the model's level count is the full fit, bit for bit."""
+    ds, _, _, te = split
+    assert len(model.scales) == 2
+    rng = np.random.default_rng(3)
+    errs = []
+    for i in te[:6]:
+        truth = ds.landmarks[i].astype(np.float64)
+        init = truth + rng.normal(0, 1.0, 2)
+        full = aam.fit_aam(model, ds.images[i], init)
+        fine = aam.fit_aam(model, ds.images[i], init, levels=1)
+        assert full.level_iterations[0] > 0 and fine.level_iterations[0] == 0
+        assert fine.level_iterations[1] > 0 and fine.iterations == fine.level_iterations[1]
+        assert np.abs(fine.landmarks - full.landmarks).max() > 1e-4   # another fit
+        np.testing.assert_array_equal(
+            aam.fit_aam(model, ds.images[i], init, levels=2).landmarks, full.landmarks)
+        errs.append(aam.nme(fine.landmarks, truth))
+    assert np.median(errs) < 0.045

@@ -832,9 +832,9 @@ def test_guarded_tracker_retries_a_detection_whose_fits_all_fail(tiny_models, mo
     width = float(np.ptp(truth[0][:, 0]))
     real, calls, flag = T.fit_aam, [], {"converged": False}
 
-    def caught_on_the_hair(model, img, init, *, mirror=None, retry=None):
+    def caught_on_the_hair(model, img, init, *, mirror=None, retry=None, levels=None):
         calls.append(retry)
-        r = real(model, img, init, mirror=mirror, retry=retry)
+        r = real(model, img, init, mirror=mirror, retry=retry, levels=levels)
         # the single fits land half a face off (as one caught on the hair) and fail the quality
         # test; the retry does not
         return (replace(r, landmarks=r.landmarks + np.float32([0.5 * width, 0]), **flag)
@@ -856,3 +856,69 @@ def test_guarded_tracker_retries_a_detection_whose_fits_all_fail(tiny_models, mo
     monkeypatch.setattr(T, "fit_aam", real)
     tr = GuardedTracker(aam, ReactSettings(redetect_every=0))
     assert tr.update(frames[0]) is not None and tr.retries == 0
+
+
+def test_tracked_fits_run_the_finest_levels_only_when_asked(tiny_models):
+    """``[react] track_levels``: a fit from the last frame's runs only the AAM's finest levels;
+    a fit from a Haar box always runs them all (its start is a box template, far off); with
+    ``track_refit`` a tracked fit whose residual is above that many times the track's median is
+    fitted again with every level."""
+    from emoreact.pipeline.aam import load_aam, nme
+    from emoreact.pipeline.react import GuardedTracker
+
+    aam = load_aam(tiny_models / "aam.h5")
+    frames, truth = _clip_frames_and_truth(tiny_models)
+    for levels, refit in ((1, 0.0), (0, 0.0), (1, 1e-3)):
+        tr = GuardedTracker(aam, ReactSettings(redetect_every=0, track_levels=levels,
+                                               track_refit=refit))
+        fits = [tr.update(g) for g in frames[:20]]
+        assert all(f is not None for f in fits)
+        assert fits[0].level_iterations[0] > 0                      # from the detector's box
+        coarse = [f.level_iterations[0] for f in fits[1:]]
+        if not refit:
+            assert (max(coarse) == 0) if levels == 1 else (min(coarse) > 0)
+        # refit: every tracked fit is fitted again (the better of the two kept)
+        assert tr.refits == (19 if refit else 0)
+        err = nme(np.stack([f.landmarks for f in fits]).astype(np.float64), truth[:20])
+        assert np.median(err) < 0.12
+
+
+def test_a_tracked_fit_starts_where_the_face_is_heading(tiny_models, monkeypatch):
+    """``[react] track_predict``: a fit from the last frame's starts from the last fit moved on
+    by the motion of its centroid since the fit before (constant velocity), but only when both
+    followed the track (a fresh detection's offset is no motion); without it, from the last fit."""
+    from emoreact.pipeline.aam import load_aam
+    from emoreact.pipeline.react import GuardedTracker
+
+    aam = load_aam(tiny_models / "aam.h5")
+    frames, _ = _clip_frames_and_truth(tiny_models)
+    step = 3
+    moving = [np.roll(frames[0], k * step, axis=1) for k in range(8)]
+    for predict in (True, False):
+        tr = GuardedTracker(aam, ReactSettings(redetect_every=0, track_predict=predict,
+                                               track_refit=0.0))
+        starts, real = [], tr._fit
+
+        def spy(gray, init, **kw):
+            starts.append((np.array(init), kw.get("levels")))
+            return real(gray, init, **kw)
+
+        monkeypatch.setattr(tr, "_fit", spy)
+        fits = []
+        for g in moving:
+            n = len(starts)
+            fits.append(tr.update(g))
+            assert fits[-1] is not None
+            tracked = [s for s, lv in starts[n:] if lv == 1]
+            k = len(fits) - 1
+            if k == 0:
+                assert not tracked                        # the first frame: from a Haar box
+                continue
+            assert len(tracked) == 1
+            expect = fits[k - 1].landmarks.astype(np.float64)
+            if predict and k >= 2:
+                expect = expect + (fits[k - 1].landmarks.mean(axis=0)
+                                   - fits[k - 2].landmarks.mean(axis=0))
+            np.testing.assert_allclose(tracked[0], expect, atol=1e-3)
+        motion = np.diff(np.stack([f.landmarks.mean(axis=0) for f in fits]), axis=0)
+        assert np.abs(motion[1:, 0] - step).max() < 1.5           # it follows the moving face

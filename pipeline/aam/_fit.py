@@ -281,7 +281,8 @@ def plan_steps(plan: list[dict], n_scales: int) -> list[tuple[type[FitAlgorithm]
 def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
             plan: list[dict] | None = None, clip: float | None = None,
             tol: float | None = None, workspace: FitWorkspace | None = None,
-            mirror: bool | None = None, retry: tuple[float, ...] | None = None) -> FitResult:
+            mirror: bool | None = None, retry: tuple[float, ...] | None = None,
+            levels: int | None = None) -> FitResult:
     """Fit ``model`` to ``image`` from ``init_shape``, coarse to fine.
 
     With ``mirror``, the face is also fitted in the left-right mirrored image (from the mirrored
@@ -317,6 +318,10 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
         again from the start moved by each of them along +x, -x, +y and -y, and the fit with
         the lowest texture residual is kept (:func:`retry_starts`); default
         :attr:`AAM.retry_shifts` (``[fit_aam] retry_shifts``); ``()`` fits once.
+    levels : int, optional
+        Fit only the finest this many levels (default, None or 0: all of them): for a start
+        already within the finest level's reach, such as the last video frame's fit. The
+        coarser levels' entries of ``level_iterations`` are then 0.
 
     Returns
     -------
@@ -324,6 +329,7 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
     """
     t0 = time.perf_counter()
     steps = plan_steps(plan or model.plan, len(model.scales))
+    first = 0 if not levels else len(steps) - min(int(levels), len(steps))
     clip = float(model.shape_clip if clip is None else clip)
     tol = float(model.tolerance if tol is None else tol)
     mirror = model.mirror_fit if mirror is None else bool(mirror)
@@ -341,14 +347,14 @@ def fit_aam(model: AAM, image: np.ndarray, init_shape: np.ndarray, *,
         raise InputError(f"fit_aam: bad retry shifts: {exc}") from None
     fit = _fit_mirrored_pair if mirror else _fit_levels
     image = np.asarray(image)
-    best = _attempt(model, ws, steps, fit, image, s, clip, tol)
+    best = _attempt(model, ws, steps, fit, image, s, clip, tol, first)
     total = list(best.per_level)
     n_starts = 1
     if shifts and best.residual > model.residual_threshold:
         # a failed fit is mostly a start outside the cascade's reach (the Haar box off the face's
         # centre): the other starts are scored by the same residual that flagged it
         for start in retry_starts(s, shifts):
-            again = _attempt(model, ws, steps, fit, image, start, clip, tol)
+            again = _attempt(model, ws, steps, fit, image, start, clip, tol, first)
             total = [a + b for a, b in zip(total, again.per_level)]
             n_starts += 1
             if again.residual < best.residual:
@@ -374,11 +380,12 @@ class _Attempt(NamedTuple):
 
 
 def _attempt(model: AAM, ws: FitWorkspace, steps, fit, image: np.ndarray, s: np.ndarray,
-             clip: float, tol: float) -> _Attempt:
+             clip: float, tol: float, first: int = 0) -> _Attempt:
     """One coarse-to-fine fit (``fit``: :func:`_fit_levels` or :func:`_fit_mirrored_pair`) of
-    ``image`` from image-pixel shape ``s`` ``(P, 2)`` on a crop around it."""
+    ``image`` from image-pixel shape ``s`` ``(P, 2)`` on a crop around it, from level
+    ``first`` on."""
     img, off = fit_crop(image, s)
-    s, per_level, lv, view = fit(model, ws, steps, img, s - off, clip, tol)
+    s, per_level, lv, view = fit(model, ws, steps, img, s - off, clip, tol, first)
     # the quality score of the final shape, in the finest level's feature image
     residual, b_g = lv.explain(lv.sample(view.features, view.view(s)))
     return _Attempt(s, off, residual, b_g, per_level)
@@ -402,12 +409,13 @@ def retry_starts(start: np.ndarray, shifts: tuple[float, ...]) -> list[np.ndarra
 
 
 def _fit_levels(model: AAM, ws: FitWorkspace, steps, img: np.ndarray, s: np.ndarray,
-                clip: float, tol: float):
-    """The coarse-to-fine loop of :func:`fit_aam` from image-pixel shape ``s`` ``(P, 2)``:
-    ``(shape, iterations per level, finest level workspace, its LevelView)``."""
+                clip: float, tol: float, first: int = 0):
+    """The coarse-to-fine loop of :func:`fit_aam` from image-pixel shape ``s`` ``(P, 2)``, from
+    level ``first`` on: ``(shape, iterations per level, finest level workspace, its
+    LevelView)``."""
     d0 = max(shape_diagonal(s), 1e-6)
-    per_level = []
-    for lv, sm, (algorithm, iterations) in zip(ws.levels, model.scales, steps):
+    per_level = [0] * first
+    for lv, sm, (algorithm, iterations) in list(zip(ws.levels, model.scales, steps))[first:]:
         algorithm.check(lv)
         view = level_view(model.extractor, img, s, sm.factor * model.view_diagonal / d0,
                           model.channels)
@@ -427,7 +435,7 @@ def _fit_level(lv, algorithm, iterations: int, features: np.ndarray, start: np.n
 
 
 def _fit_mirrored_pair(model: AAM, ws: FitWorkspace, steps, img: np.ndarray, s: np.ndarray,
-                       clip: float, tol: float):
+                       clip: float, tol: float, first: int = 0):
     """:func:`_fit_levels` of the image and of its left-right mirror image together, from shape
     ``s`` ``(P, 2)`` and its mirror: ``(mean shape, iterations per level summed over the pair,
     finest level workspace, the image's LevelView there)``.
@@ -442,8 +450,8 @@ def _fit_mirrored_pair(model: AAM, ws: FitWorkspace, steps, img: np.ndarray, s: 
 
     d0 = max(shape_diagonal(s), 1e-6)
     t = s                                       # the mirror fit's shape, mapped back
-    per_level = []
-    for lv, sm, (algorithm, iterations) in zip(ws.levels, model.scales, steps):
+    per_level = [0] * first
+    for lv, sm, (algorithm, iterations) in list(zip(ws.levels, model.scales, steps))[first:]:
         algorithm.check(lv)
         view = level_view(model.extractor, img, np.concatenate([s, t]),
                           sm.factor * model.view_diagonal / d0, model.channels)

@@ -23,6 +23,11 @@ measured in the model's own warped frame, stays ordinary. So here:
   (``search``) and the whole frame only when the window has no face;
 * a fit failing the checks drops the track and the detector runs again on the same frame; if
   that fails as well, the frame has no face.
+* a fit from the last frame's starts where the face is heading (the last fit moved on by the
+  last frame-to-frame motion of its centroid: ``track_predict``) and runs only the AAM's finest
+  ``track_levels`` levels, whose cascade reaches a face that has moved a few pixels; one whose
+  residual is above ``track_refit`` times the track's median is fitted again with every level
+  from the same start, and the better of the two is kept.
 * once ``absent_after`` frames in a row have had no face, the whole-frame search runs on every
   ``absent_scan_every``-th frame only (:class:`AbsentScan`), so a long stretch of an empty scene
   costs a fifth of the scans, and a face coming back is found within that many frames.
@@ -125,8 +130,9 @@ class GuardedTracker(AAMTracker):
         fraction of its box), ``redetect_every`` (0 = never), ``lost_residual`` (a fit worse
         than this is never a face), ``crop`` (half-side of the fitting crop in units of the
         shape's size; 0 = whole frame), ``search`` (while tracked, the detector first scans only
-        a window this many box widths around the track's face; 0 = the whole frame). Default:
-        ``ReactSettings()``.
+        a window this many box widths around the track's face; 0 = the whole frame),
+        ``track_levels``, ``track_predict``, ``track_refit`` (a fit from the last frame's:
+        :meth:`_track_fit`). Default: ``ReactSettings()``.
 
     Attributes
     ----------
@@ -138,6 +144,8 @@ class GuardedTracker(AAMTracker):
         Fits refused by the checks.
     restarts : int
         Refits from the box template without the detector.
+    refits : int
+        Tracked fits of the finest levels refitted with every level (``track_refit``).
     retries : int
         Detections whose boxes gave no plausible fit, refitted with the model's retry from
         shifted starts (:attr:`AAM.retry_shifts`).
@@ -162,12 +170,17 @@ class GuardedTracker(AAMTracker):
         self.lost_residual = float(s.lost_residual)
         self.crop = float(s.crop)
         self.search = float(s.search)
+        self.track_levels = int(s.track_levels)
+        self.track_predict = bool(s.track_predict)
+        self.track_refit = float(s.track_refit)
+        self._velocity: np.ndarray | None = None
         self._recent: deque[float] = deque(maxlen=int(s.window))
         self.box: np.ndarray | None = None
         self._anchor_now: dict | None = None
         self._since = 0
         self.rejected = 0
         self.restarts = 0
+        self.refits = 0
         self.retries = 0
         self.region: tuple[int, int, int, int] | None = None
         self.exclude: np.ndarray | None = None
@@ -181,6 +194,7 @@ class GuardedTracker(AAMTracker):
         self._anchor_now = None
         self._recent.clear()
         self._since = 0
+        self._velocity = None
 
     @property
     def threshold(self) -> float:
@@ -189,7 +203,8 @@ class GuardedTracker(AAMTracker):
             return self.base_threshold
         return max(self.base_threshold, self.factor * float(np.median(self._recent)))
 
-    def _fit(self, gray: np.ndarray, init: np.ndarray, *, from_box: bool = False):
+    def _fit(self, gray: np.ndarray, init: np.ndarray, *, from_box: bool = False,
+             levels: int | None = None):
         # one fit, never the model's mirrored pair (AAM.mirror_fit): on a video most fits start
         # from the last frame's, and on the real talker even the fits from a Haar box gained
         # nothing measurable from it (trusted frames and NME against dlib the same) and cost
@@ -197,12 +212,12 @@ class GuardedTracker(AAMTracker):
         # of a fit flagged not converged: the tracker's guards re-detect instead
         mirror, retry = False, (None if from_box else ())
         if self.crop <= 0:
-            return fit_aam(self.model, gray, init, mirror=mirror, retry=retry)
+            return fit_aam(self.model, gray, init, mirror=mirror, retry=retry, levels=levels)
         # always the crop (most=1), also where it is most of the frame: a track's fits then do
         # not change grid when the face comes near the camera
         part, off = fit_crop(gray, init, factor=self.crop, most=1.0)
         off = off.astype(np.float32)
-        res = fit_aam(self.model, part, init - off, mirror=mirror, retry=retry)
+        res = fit_aam(self.model, part, init - off, mirror=mirror, retry=retry, levels=levels)
         return replace(res, landmarks=(res.landmarks + off).astype(np.float32))
 
     def _anchor(self, box: np.ndarray) -> dict:
@@ -367,6 +382,29 @@ class GuardedTracker(AAMTracker):
         self.restarts += 1
         return res if self._plausible(res, shape, a, self.last) else None
 
+    def _track_fit(self, gray: np.ndarray):
+        """The fit from the last frame's: from its shape moved on by the last frame's motion
+        (``track_predict``), the finest ``track_levels`` levels only, refitted with all of them
+        when its residual is ``track_refit`` times the track's median or more.
+
+        Measured on ``bench_cameras`` part A's hand-held camera (sway of up to ~6 px a frame on a
+        ~150 px face): the finest level alone from the last shape loses the face (median NME
+        against the truth 0.014 -> 0.050, 72 % of frames below 0.08); started where the face is
+        heading it keeps it (0.016, 99.6 %); refitting its worst tenth with every level brings
+        the frames below 0.08 back to the full fit's share on every camera condition.
+        """
+        last = self.last.landmarks
+        init = last if self._velocity is None or not self.track_predict else \
+            last + self._velocity.astype(last.dtype)
+        res = self._fit(gray, init, levels=self.track_levels or None)
+        if (self.track_levels and self.track_refit and self._recent
+                and res.residual > self.track_refit * float(np.median(self._recent))):
+            self.refits += 1
+            full = self._fit(gray, init)
+            if full.residual < res.residual:
+                res = full
+        return res
+
     def _commit(self, anchor: dict, fit) -> None:
         self._anchor_now = anchor
         self.box = anchor["box"]
@@ -378,6 +416,7 @@ class GuardedTracker(AAMTracker):
         self.frames += 1
         self._since += 1
         shape = gray.shape
+        tracked = None
         if self.last is None:
             if not self.absent.due():
                 self.absent.seen(False)
@@ -389,7 +428,7 @@ class GuardedTracker(AAMTracker):
                 self.rejected += res is not None
                 res = None
         else:
-            res = self._fit(gray, self.last.landmarks)
+            res = tracked = self._track_fit(gray)
             if not self._plausible(res, shape, self._anchor_now, self.last):
                 self.rejected += 1
                 res = self._restart(gray, shape)
@@ -417,5 +456,9 @@ class GuardedTracker(AAMTracker):
             self.reset()
             return None
         self._recent.append(float(res.residual))
+        # the face's motion since the last frame, when this frame's fit followed the track: a
+        # fresh detection's or a restart's centroid offset is a change of fit, not the head's
+        self._velocity = (res.landmarks.mean(axis=0) - self.last.landmarks.mean(axis=0)
+                          ).astype(np.float64) if self.last is not None and res is tracked else None
         self.last = res
         return res
