@@ -38,8 +38,12 @@ has no teeth or wrinkles and uses the expression model the network was trained o
 favourable test of the reading and a fair one of the person's baseline: how much of a smile
 survives when the person smiles for much of the video.
 
+``--aam FILE`` reacts with another landmark model than the shipped one (e.g. one that never saw
+the talker: the shipped model was built on 140 faces that include 8 of the video's frames), and
+``--set react.KEY=VALUE`` overrides a setting of every run (the JSON records both).
+
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_cameras.py [--no-peers] [--only A,B]
-        [--conditions dark,far_hd,...] [--json FILE]
+        [--conditions dark,far_hd,...] [--aam FILE] [--set SECTION.KEY=VALUE ...] [--json FILE]
 """
 
 from __future__ import annotations
@@ -62,8 +66,8 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _peers import DLIB_PKGS, RESULTS, ensure_dlib_model, ensure_venv  # noqa: E402
-from bench_real_faces import (DLIB_CACHE, GOOD, VIDEO, dlib_on_video, r4, reaction_summary,  # noqa: E402
-                              run_react, sha256)
+from bench_real_faces import (DLIB_CACHE, GOOD, VIDEO, dlib_on_video, parse_sets,  # noqa: E402
+                              r4, reaction_summary, run_react, sha256)
 
 #: variant name -> what it stands for (the transforms are in :func:`transform`)
 CONDITIONS = {
@@ -213,11 +217,27 @@ def nme_stats(pred: np.ndarray, truth: np.ndarray, found: np.ndarray) -> dict:
             "p90": r4(np.percentile(e, 90)), "frac_below_0.08": r4(np.mean(e < GOOD))}
 
 
-def react_levels(video: Path, config: Path | None) -> tuple[dict, dict | None]:
-    """(info, arrays of reaction.h5 or None)."""
+def config_file(path: Path, *sections: dict) -> Path | None:
+    """The ``--config`` file of a run: the sections (``{section: {key: value}}``) merged in order
+    and written to ``path``; None when they are all empty (the defaults)."""
+    from emoreact.pipeline.config import dumps_toml
+
+    merged: dict = {}
+    for sec in sections:
+        for name, keys in sec.items():
+            merged.setdefault(name, {}).update(keys)
+    if not merged:
+        return None
+    path.write_text(dumps_toml(merged))
+    return path
+
+
+def react_levels(video: Path, config: Path | None, extra: tuple[str, ...] = ()
+                 ) -> tuple[dict, dict | None]:
+    """(info, arrays of reaction.h5 or None); ``extra`` after ``react VIDEO`` (``--aam``)."""
     import h5py
 
-    info, h5, tmp = run_react(video, config)
+    info, h5, tmp = run_react(video, config, extra)
     try:
         if h5 is None:
             return info, None
@@ -231,8 +251,10 @@ def react_levels(video: Path, config: Path | None) -> tuple[dict, dict | None]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str]) -> dict:
+def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str], extra: tuple = (),
+           sets: dict | None = None) -> dict:
     out: dict = {}
+    config = config_file(tmp / "part_a.toml", sets or {})
     truth_found = ref["found"].astype(bool)
     for name in conditions:
         what = CONDITIONS[name]
@@ -245,7 +267,7 @@ def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str]) -> dict:
             write_video(video, vf, fps)
             del vf
         row: dict = {"condition": what}
-        info, arr = react_levels(video, None)
+        info, arr = react_levels(video, config, extra)
         if arr is None:
             row["emoreact"] = {"error": info.get("error")}
         else:
@@ -283,11 +305,13 @@ def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str]) -> dict:
     return out
 
 
-def part_b(frames, fps, ref, tmp: Path) -> dict:
-    median = tmp / "baseline_median.toml"
-    median.write_text('[react]\nbaseline_estimator = "median"\n')
-    first = tmp / "baseline_first.toml"
-    first.write_text(f"[react]\nbaseline_frames = {BASELINE_FIRST}\n")
+def part_b(frames, fps, ref, tmp: Path, extra: tuple = (), sets: dict | None = None) -> dict:
+    sets = sets or {}
+    default = config_file(tmp / "baseline_default.toml", sets)
+    median = config_file(tmp / "baseline_median.toml", sets,
+                         {"react": {"baseline_estimator": "median"}})
+    first = config_file(tmp / "baseline_first.toml", sets,
+                        {"react": {"baseline_frames": BASELINE_FIRST}})
     out: dict = {}
     found = ref["found"].astype(bool)
     for name, (level, share) in EXPRESSIONS.items():
@@ -297,9 +321,9 @@ def part_b(frames, fps, ref, tmp: Path) -> dict:
         write_video(video, express(frames, ref["landmarks"], found, L), fps)
         inside, outside = np.abs(L - 3.0) >= abs(level - 3.0) - 1e-9, L == 3.0
         row: dict = {"level": level, "share": share, "frames_inside": int(inside.sum())}
-        for key, cfg in (("default_mode_baseline", None), ("median_baseline", median),
+        for key, cfg in (("default_mode_baseline", default), ("median_baseline", median),
                          (f"mode_of_first_{BASELINE_FIRST}_frames", first)):
-            info, arr = react_levels(video, cfg)
+            info, arr = react_levels(video, cfg, extra)
             if arr is None:
                 row[key] = {"error": info.get("error")}
                 continue
@@ -318,16 +342,29 @@ def main() -> None:
     ap.add_argument("--only", default="A,B", help="parts to run, comma-separated (default A,B)")
     ap.add_argument("--conditions", default=",".join(CONDITIONS),
                     help="part A's variants, comma-separated (default all)")
+    ap.add_argument("--aam", type=Path, default=None,
+                    help="react with this landmark model (default: the shipped one)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a setting of every react run (TOML value), e.g. "
+                         "react.track_levels=0; repeatable")
     ap.add_argument("--json", type=Path, default=None,
                     help="write the JSON here instead of bench/results/bench_cameras.json")
     args = ap.parse_args()
+    try:
+        sets = parse_sets(args.set)
+    except ValueError as exc:
+        ap.error(str(exc))
+    if args.aam is not None and not args.aam.is_file():
+        ap.error(f"--aam {args.aam}: no such file")
+    extra = ("--aam", str(args.aam.resolve())) if args.aam is not None else ()
     parts = {p.strip().upper() for p in args.only.split(",") if p.strip()}
     if not parts or parts - {"A", "B"}:
         ap.error(f"--only takes A, B or A,B, got {args.only!r}")
     conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
     if not conditions or set(conditions) - set(CONDITIONS):
         ap.error(f"--conditions takes a comma-separated subset of {','.join(CONDITIONS)}")
-    report: dict = {"bench": "cameras", "video": str(VIDEO), "peers": {}}
+    report: dict = {"bench": "cameras", "video": str(VIDEO), "peers": {},
+                    "aam": str(args.aam) if args.aam is not None else "shipped", "overrides": args.set}
     if not VIDEO.exists():
         report["skipped"] = f"{VIDEO} not found"
         print(json.dumps(report, indent=1))
@@ -354,9 +391,9 @@ def main() -> None:
     report["frames"], report["fps"] = len(frames), fps
     with tempfile.TemporaryDirectory(prefix="bench_cameras_") as tmp:
         if "A" in parts:
-            report["cameras"] = part_a(frames, fps, ref, dlib_py, Path(tmp), conditions)
+            report["cameras"] = part_a(frames, fps, ref, dlib_py, Path(tmp), conditions, extra, sets)
         if "B" in parts:
-            report["expression_share"] = part_b(frames, fps, ref, Path(tmp))
+            report["expression_share"] = part_b(frames, fps, ref, Path(tmp), extra, sets)
     report["seconds"] = round(time.perf_counter() - t0, 1)
     RESULTS.mkdir(parents=True, exist_ok=True)
     (args.json or RESULTS / "bench_cameras.json").write_text(json.dumps(report, indent=1))

@@ -34,12 +34,16 @@ frames are among the 140 real faces): dlib's frontal detector + predictor on eve
 default settings, ``emoreact --quiet --out TMP react VIDEO --no-video`` (one core via ``taskset``),
 whose ``reaction.h5`` gives face-found / trusted shares, the smoothed level, the gestures,
 perception frames/s, the models used and the per-frame NME of its landmarks against dlib's.
+The shipped AAM was built on all 140 faces, so it has seen this person; ``held_out_person``
+runs the same command with ``--aam`` the default option's model of the fold that holds the
+video's frames (built in part 1 on the other folds' people, so it never saw this one): how
+``react`` reads a person the shipped model has not met, the case of every user's video.
 
 Peers run in ``bench/.peers/`` venvs (see ``_peers.py``); one that cannot be had is recorded and
 the rest still runs (exit 0). Targets are printed beside the numbers; they are not assertions.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_real_faces.py [--quick] [--no-peers]
-        [--no-video] [--features grey,igo,hog]
+        [--no-video] [--features grey,igo,hog] [--save-video-fold FILE]
 """
 
 from __future__ import annotations
@@ -344,8 +348,9 @@ def fold_model(ds, train_ds, val: np.ndarray, cfg_all: dict, features: str | Non
 
 
 def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict, peers: dict,
-             pools: dict, base_feat: str, caps: dict) -> dict:
-    """One evaluation (a fold or the split): build on ev["train"] (+ ev["val"]), test on ev["test"]."""
+             pools: dict, base_feat: str, caps: dict, keep: Path | None = None) -> dict:
+    """One evaluation (a fold or the split): build on ev["train"] (+ ev["val"]), test on
+    ev["test"]; with ``keep``, the default option's model is also saved there."""
     from emoreact.pipeline import aam
 
     tr, va, te = ev["train"], ev["val"], ev["test"]
@@ -380,6 +385,9 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
         log(f"  {ev['name']} {feat}: build {build_s:.1f} s, NME {e.mean():.4f}, {np.median(ms):.2f} ms")
         if feat == base_feat:
             base_model = model
+            if keep is not None:
+                keep.parent.mkdir(parents=True, exist_ok=True)
+                aam.save_aam(keep, model)
     if peers.get("menpofit") and len(te):
         py, feats = peers["menpofit"]
         init = np.stack([aam.init_shape_from_box(base_model, boxes[i]) for i in te])
@@ -406,7 +414,15 @@ def evaluate(ds, ev: dict, boxes: np.ndarray, features: list[str], cfg_all: dict
     return info
 
 
-def part1(args, features: list[str], cfg_all: dict, peers: dict) -> dict:
+def video_rows(ds) -> np.ndarray:
+    """Rows of ``ds`` that are frames of the test video (imported as ``clmvid_<stem>_f*``)."""
+    prefix = f"clmvid_{VIDEO.stem}_f"
+    return np.array([i for i, n in enumerate(ds.names) if str(n).startswith(prefix)], int)
+
+
+def part1(args, features: list[str], cfg_all: dict, peers: dict, keep: Path | None = None) -> dict:
+    """The real faces' folds; with ``keep``, the default option's model of the fold holding the
+    test video's frames (whose training faces never show that person) is saved there."""
     from emoreact.pipeline import aam
     from emoreact.pipeline.faces import PrepareSettings
     from emoreact.pipeline.importers import import_dataset
@@ -449,15 +465,21 @@ def part1(args, features: list[str], cfg_all: dict, peers: dict) -> dict:
     cv_pools = {m: Pool() for m in methods}
     split_pools = {m: Pool() for m in methods}
     per_eval = {}
+    frames_of_video = video_rows(ds)
+    video_folds = sorted({int(f) for f in fold[frames_of_video]})
     for ev in evals:
         log(f"{ev['name']}: train {len(ev['train'])} val {len(ev['val'])} test {len(ev['test'])}")
         pools = split_pools if ev["name"] == "split" else cv_pools
-        per_eval[ev["name"]] = evaluate(ds, ev, boxes, features, cfg_all, peers, pools, base, caps)
+        holds_video = (ev["name"] != "split" and len(frames_of_video)
+                       and np.isin(frames_of_video, ev["test"]).all())
+        per_eval[ev["name"]] = evaluate(ds, ev, boxes, features, cfg_all, peers, pools, base, caps,
+                                        keep=keep if holds_video else None)
     truth = ds.landmarks.astype(np.float64)
     out = {
         "data": str(REAL), "faces": int(ds.n), "subjects": int(len(np.unique(ds.subject))),
         "haar_detected": int(detected.sum()), "haar_missed": int((~detected).sum()),
         "haar_fallback_cascade": detector.fallback or None, "haar_found_by_fallback": by_fallback,
+        "video_frames": {"rows": int(len(frames_of_video)), "folds": video_folds},
         "note": "landmarks are dlib's own predictions: NME is agreement with dlib, and dlib is flattered",
         "folds": {"k": K_FOLDS, "run": [f"fold{k}" for k in run_folds],
                   "faces_per_fold": [int(np.sum(fold == k)) for k in range(K_FOLDS)],
@@ -655,13 +677,14 @@ def reaction_summary(h5: Path, wall_s: float | None, dl: dict | None) -> dict:
     return out
 
 
-def part2(peers: dict, run_dlib: bool) -> dict:
+def part2(peers: dict, run_dlib: bool, held_out_aam: Path | None = None) -> dict:
     if not VIDEO.exists():
         return {"skipped": f"{VIDEO} not found"}
     digest = sha256(VIDEO)
     out: dict = {"video": str(VIDEO), "sha256": digest,
                  "note": "8 frames of this video are among the 140 real faces (subject clmvid_cap12_edit)"}
-    dl, how = (None, "disabled (--no-peers)") if not run_dlib else dlib_on_video(peers.get("dlib"), VIDEO, digest)
+    # without the peers, dlib's points on the video still come from the cache when it holds them
+    dl, how = dlib_on_video(peers.get("dlib") if run_dlib else None, VIDEO, digest)
     out["dlib"] = {"state": how}
     if dl is not None:
         out["dlib"].update(frames=int(len(dl["found"])), face_found=r4(dl["found"].mean()),
@@ -677,6 +700,24 @@ def part2(peers: dict, run_dlib: bool) -> dict:
         out.update(reaction_summary(h5, info["wall_s"], dl))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    if held_out_aam is None or not held_out_aam.exists():
+        out["held_out_person"] = {"skipped": "part 1 did not build the fold holding the video's "
+                                             "frames (--folds without it, or no real faces)"}
+        return out
+    log("cap12: running emoreact react --aam <the fold model that never saw this person>")
+    info, h5, tmp = run_react(VIDEO, None, ("--aam", str(held_out_aam)))
+    held: dict = {"aam": "part 1's default-option model of the fold holding the video's frames",
+                  "react": {**info, "command": info["command"].replace(str(held_out_aam), "<fold model>")}}
+    try:
+        if h5 is None:
+            held["error"] = info.get("error")
+        else:
+            held.update(reaction_summary(h5, info["wall_s"], dl))
+            held.pop("h5_layout", None)
+            held.pop("models", None)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    out["held_out_person"] = held
     return out
 
 
@@ -687,7 +728,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true",
                     help="2 of the 4 folds, no split evaluation, fast_dsift on 6 faces a fold (default 12)")
-    ap.add_argument("--no-peers", action="store_true", help="emoreact only (and no dlib on the video)")
+    ap.add_argument("--no-peers", action="store_true", help="emoreact only (dlib's points on the video only from its cache)")
     ap.add_argument("--no-video", action="store_true", help="skip part 2 (cap12)")
     ap.add_argument("--features", default=",".join(FEATURES),
                     help="emoreact feature options to measure, comma-separated (default grey,igo,hog)")
@@ -698,6 +739,9 @@ def main() -> None:
                     help="run only these folds (comma-separated, 0-3) and no split evaluation")
     ap.add_argument("--json", type=Path, default=None,
                     help="write the JSON here instead of bench/results/bench_real_faces.json")
+    ap.add_argument("--save-video-fold", type=Path, default=None, metavar="FILE",
+                    help="also keep the held-out-person model (the fold model that never saw the "
+                         "video's person) in FILE, e.g. for bench_cameras.py --aam")
     args = ap.parse_args()
     features = [f.strip() for f in args.features.split(",") if f.strip()]
     bad = [f for f in features if f not in FEATURES]
@@ -720,12 +764,18 @@ def main() -> None:
     peers = {} if args.no_peers else setup_peers(report)
     if args.no_peers:
         report["peers"] = "disabled (--no-peers)"
-    if REAL.is_dir():
-        report["real_faces"] = part1(args, features, cfg_all, peers)
-    else:
-        report["real_faces"] = {"skipped": f"{REAL} not found"}
-    if not args.no_video:
-        report["cap12"] = part2(peers, run_dlib=not args.no_peers)
+    keep_dir = Path(tempfile.mkdtemp(prefix="bench_real_faces_fold_"))
+    keep = (args.save_video_fold.resolve() if args.save_video_fold is not None
+            else None if args.no_video else keep_dir / "video_fold_aam.h5")
+    try:
+        if REAL.is_dir():
+            report["real_faces"] = part1(args, features, cfg_all, peers, keep)
+        else:
+            report["real_faces"] = {"skipped": f"{REAL} not found"}
+        if not args.no_video:
+            report["cap12"] = part2(peers, run_dlib=not args.no_peers, held_out_aam=keep)
+    finally:
+        shutil.rmtree(keep_dir, ignore_errors=True)
     report["seconds"] = round(time.perf_counter() - t_start, 1)
     (args.json or RESULTS / "bench_real_faces.json").write_text(json.dumps(report, indent=1))
     print(json.dumps(report, indent=1))

@@ -43,8 +43,12 @@ def clip(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def reacted(clip, models, tmp_path_factory):
-    """``(Reaction, reaction.h5)`` of the whole clip."""
-    r = emoreact.react_video(clip, models=models, settings=emoreact.ReactSettings(annotate=False))
+    """``(Reaction, reaction.h5)`` of the whole clip, its tracked frames fitted coarse to fine
+    (``track_levels = 0``): the shipped real-face AAM follows a synthetic face's smile only so
+    (from the finest level alone it reads this clip's smile at level ~3; README, tracked
+    frames), and these tests are about the bag, which needs a completed gesture."""
+    r = emoreact.react_video(clip, models=models,
+                             settings=emoreact.ReactSettings(annotate=False, track_levels=0))
     h5 = r.write(tmp_path_factory.mktemp("react") / "talk")
     return r, h5
 
@@ -168,8 +172,10 @@ def test_react_rosbag_writes_the_bag_of_reaction_h5(clip, reacted, tmp_path):
     of the in-memory reaction); a rerun keeps a current bag, and a skipped video whose bag is
     missing gets the same bag from its reaction.h5."""
     out = tmp_path / "o"
+    conf = tmp_path / "coarse_to_fine.toml"            # the settings of the `reacted` fixture
+    conf.write_text("[react]\ntrack_levels = 0\n")
     run = lambda *a: CliRunner().invoke(cli, [  # noqa: E731
-        "--out", str(out), "react", str(clip), "--no-video", "--rosbag", *a])
+        "--config", str(conf), "--out", str(out), "react", str(clip), "--no-video", "--rosbag", *a])
     r = run()
     assert r.exit_code == 0, r.output
     folder = out / "react" / "talk"
