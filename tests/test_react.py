@@ -817,6 +817,51 @@ def test_a_fit_far_worse_than_the_faces_own_is_untrusted():
         ReactSettings(max_residual_ratio=-1.0).validate()
 
 
+def test_a_fit_many_robust_sd_above_the_faces_own_is_untrusted():
+    """The occlusion gate's outlier test: a model that has not met the person fits them worse
+    but steadily, and a hand then raises the residual far above its spread though well under
+    twice its median; the ratio test alone misses it, the robust-sd test does not."""
+    from emoreact.pipeline.react import Frame, fit_outliers, perceive
+    from emoreact.pipeline.react._run import SPREAD_FLOOR, residual_spread
+
+    n = 100
+    rng = np.random.default_rng(2)
+    res = 0.59 + rng.normal(0, 0.02, n)           # a steady, high residual
+    res[40:50] = 0.80                             # covered: 1.36 x, ~10 sd
+    feats = np.zeros((n, 3))
+    frames = [Frame(i, i / FPS, np.zeros((8, 8, 3), np.uint8)) for i in range(n)]
+
+    def run(**kw):
+        return perceive(frames, _ResidualTracker(res), _toy_model(), lost_residual=0.9,
+                        features_fn=lambda lm: (feats, ["f0", "f1", "f2"]),
+                        max_residual_ratio=2.0, **kw)
+
+    assert run().trusted[40:50].all()                              # the ratio test alone
+    p = run(max_residual_z=6.0)
+    assert not p.trusted[40:50].any() and p.max_residual_z == 6.0
+    others = np.setdiff1d(np.arange(n), np.r_[40:50])
+    assert p.trusted[others].mean() > 0.97                         # ordinary frames stay
+    spread = 1.4826 * np.median(np.abs(res - np.median(res)))
+    assert p.residual_spread == pytest.approx(spread, rel=1e-5)
+    assert 0.015 < p.residual_spread < 0.035
+    # with baseline_frames the median is the first frames', the spread every face frame's
+    first = run(max_residual_z=6.0, baseline_frames=20)
+    assert first.residual_median == pytest.approx(np.median(res[:20]), rel=1e-6)
+    assert first.residual_spread == pytest.approx(
+        1.4826 * np.median(np.abs(res - first.residual_median)), rel=1e-5)
+    # the function: the spread has a floor, so identical residuals do not gate a hair above them
+    assert residual_spread(np.full(10, 0.5), 0.5) == pytest.approx(SPREAD_FLOOR * 0.5)
+    ff = np.ones(3, bool)
+    np.testing.assert_array_equal(
+        fit_outliers(np.array([0.5, 0.55, 0.7]), ff, 0.0, 0.5, max_z=6.0, spread=0.02),
+        [False, False, True])
+    assert not fit_outliers(np.array([0.7]), ff[:1], 0.0, 0.5, max_z=0.0, spread=0.02).any()
+    assert not fit_outliers(np.array([0.7]), ff[:1], 0.0, 0.5, max_z=6.0,
+                            spread=float("nan")).any()
+    with pytest.raises(ConfigError, match="max_residual_z"):
+        ReactSettings(max_residual_z=-1.0).validate()
+
+
 def test_guarded_tracker_retries_a_detection_whose_fits_all_fail(tiny_models, monkeypatch):
     """When no Haar box gives a plausible fit, the detection is fitted once more with the model's
     retry from shifted starts (``AAM.retry_shifts``) and taken if that fit is plausible; a model

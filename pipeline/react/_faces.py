@@ -468,7 +468,8 @@ def perceive_faces(frames: Iterable[Frame], model, emotion_model, *, settings: R
             baseline_estimator=settings.baseline_estimator,
             baseline_bandwidth=float(settings.baseline_bandwidth),
             max_novelty=float(settings.max_novelty),
-            max_residual_ratio=float(settings.max_residual_ratio), t0=t0)
+            max_residual_ratio=float(settings.max_residual_ratio),
+            max_residual_z=float(settings.max_residual_z), t0=t0)
     person, rule = choose_person(perceptions, settings, frame_size)
     return FaceSet(ids=sorted(perceptions), perceptions=perceptions, person=person, rule=rule,
                    searches=tracks.searches, reidentified=tracks.reidentified,

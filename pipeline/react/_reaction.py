@@ -262,6 +262,8 @@ class Reaction:
                       "lost_residual": float(self.settings.lost_residual),
                       "max_residual_ratio": float(per.max_residual_ratio),
                       "residual_median": float(per.residual_median),
+                      "max_residual_z": float(per.max_residual_z),
+                      "residual_spread": float(per.residual_spread),
                       "perception_seconds": per.seconds,
                       "perception_fps": n / per.seconds if per.seconds > 0 else math.nan,
                       "plan_seconds": self.plan_seconds,
@@ -475,7 +477,8 @@ def react_video(video: str | Path | VideoInfo, *, models: ReactionModels,
                        baseline_estimator=s.baseline_estimator,
                        baseline_bandwidth=float(s.baseline_bandwidth),
                        max_novelty=float(s.max_novelty),
-                       max_residual_ratio=float(s.max_residual_ratio), on_face=crops,
+                       max_residual_ratio=float(s.max_residual_ratio),
+                       max_residual_z=float(s.max_residual_z), on_face=crops,
                        on_image=body_pose)
     expression = None
     if crops is not None:

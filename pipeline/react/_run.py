@@ -34,7 +34,7 @@ from ._frames import Frame
 from ._schedule import ReactionSchedule
 
 __all__ = ["Perception", "perceive", "face_perception", "novelty_score", "trusted_frames",
-           "fit_outliers", "HoapPlan", "plan_hoap3", "gesture_law", "landmark_boxes"]
+           "fit_outliers", "residual_spread", "HoapPlan", "plan_hoap3", "gesture_law", "landmark_boxes"]
 
 
 @dataclass
@@ -75,14 +75,19 @@ class Perception:
         standard deviations, :meth:`EmotionModel.standardised`); NaN where no face.
     trusted : ndarray, shape (n,) bool
         A face frame whose novelty is within ``max_novelty`` and whose fit residual is within
-        ``max_residual_ratio`` times the face's median residual (each gate off at 0): only these
-        frames' levels reach the smoother and the scheduler.
+        ``max_residual_ratio`` times the face's median residual and within ``max_residual_z``
+        robust sd of it (each gate off at 0): only these frames' levels reach the smoother and
+        the scheduler.
     max_novelty : float
         The novelty gate used (0 = off).
     max_residual_ratio : float
         The residual gate used (0 = off; :func:`fit_outliers`).
     residual_median : float
         The face's median fit residual the residual gate is relative to (NaN without faces).
+    max_residual_z : float
+        The residual's outlier gate used (0 = off; :func:`fit_outliers`).
+    residual_spread : float
+        The face's robust sd of the residual that gate counts in (NaN without faces).
     fits_rejected : int
         Fits the tracker's plausibility checks refused (0 for a tracker without checks).
     """
@@ -107,6 +112,8 @@ class Perception:
     fits_rejected: int = 0
     max_residual_ratio: float = 0.0
     residual_median: float = float("nan")
+    max_residual_z: float = 0.0
+    residual_spread: float = float("nan")
 
     def __post_init__(self) -> None:
         n = self.time.shape[0]
@@ -157,8 +164,24 @@ def novelty_score(z: np.ndarray) -> np.ndarray:
     return out
 
 
+#: the residual's robust sd is taken no smaller than this fraction of its median (a still video
+#: whose every fit has the same residual would otherwise gate any frame a hair above it)
+SPREAD_FLOOR = 0.02
+
+
+def residual_spread(residual: np.ndarray, reference: float) -> float:
+    """The robust sd ``1.4826 MAD`` of ``residual`` ``(n,)`` (its finite values) about
+    ``reference``, at least :data:`SPREAD_FLOOR` times ``reference``; NaN without values."""
+    r = np.asarray(residual, dtype=np.float64)
+    r = r[np.isfinite(r)]
+    if not r.size or not np.isfinite(reference):
+        return float("nan")
+    return max(1.4826 * float(np.median(np.abs(r - reference))), SPREAD_FLOOR * float(reference))
+
+
 def fit_outliers(residual: np.ndarray, face_found: np.ndarray, max_ratio: float,
-                 reference: float) -> np.ndarray:
+                 reference: float, *, max_z: float = 0.0, spread: float = float("nan")
+                 ) -> np.ndarray:
     """Face frames whose fit explains the face far worse than its typical frame does.
 
     The texture residual of a tracked fit stays within a narrow band of its own median while the
@@ -167,15 +190,27 @@ def fit_outliers(residual: np.ndarray, face_found: np.ndarray, max_ratio: float,
     above 2 times. A hand over the mouth or an eye raises it to
     2.3-2.6 times. The points are then fitted to the hand, and the level read from them is not
     the face's. So a face frame above ``max_ratio`` times ``reference`` (the face's median
-    residual) is an outlier. Returns ``(n,)`` bool, all False when ``max_ratio`` is 0 or
-    ``reference`` is not finite.
+    residual) is an outlier.
+
+    A model that has not met the person explains their face worse but steadily: with the real
+    faces' fold model that never saw cap12's talker, the median residual is 0.59 and its robust
+    sd 0.02 (the shipped model: 0.32 and 0.06), and the hand raises it only 1.36 times, yet
+    9 robust sd. So a frame more than ``max_z`` robust sd (``spread``, :func:`residual_spread`)
+    above the median is an outlier too: 99 % of the covered frames there, none of the frames
+    of a warped smile or frown, and 0-0.15 % of the other frames (3 % on the hand-held camera,
+    whose fast frames fit worse) under ``bench_cameras.py``'s conditions, with either model.
+
+    Returns ``(n,)`` bool; each test is off when its limit is 0 or its reference is not finite.
     """
     ff = np.asarray(face_found, dtype=bool)
-    if not (max_ratio > 0 and np.isfinite(reference)):
-        return np.zeros(ff.shape, dtype=bool)
+    out = np.zeros(ff.shape, dtype=bool)
     r = np.asarray(residual, dtype=np.float64)
     with np.errstate(invalid="ignore"):
-        return ff & (r > max_ratio * reference)
+        if max_ratio > 0 and np.isfinite(reference):
+            out |= ff & (r > max_ratio * reference)
+        if max_z > 0 and np.isfinite(reference) and np.isfinite(spread):
+            out |= ff & (r > reference + max_z * spread)
+    return out
 
 
 def trusted_frames(novelty: np.ndarray, face_found: np.ndarray, max_novelty: float) -> np.ndarray:
@@ -192,7 +227,7 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
              features_fn: Callable, on_frame: Callable[[int], None] | None = None,
              baseline_frames: int = 0, baseline_estimator: str = "mode",
              baseline_bandwidth: float = 2.0, max_novelty: float = 0.0,
-             max_residual_ratio: float = 0.0,
+             max_residual_ratio: float = 0.0, max_residual_z: float = 0.0,
              on_face: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
              on_image: Callable[[int, np.ndarray, np.ndarray | None], None] | None = None
              ) -> Perception:
@@ -233,6 +268,9 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
         Occlusion gate (:func:`fit_outliers`): a face frame whose fit residual exceeds this many
         times the face's median residual (over the same face frames as the baseline) is
         untrusted too. 0 = no gating.
+    max_residual_z : float
+        Its outlier test: also a face frame more than this many robust sd of the residual above
+        that median (:func:`residual_spread`, over every face frame). 0 = no gating.
     on_face : callable, optional
         Called on each face frame as ``on_face(face_id, frame, gray, landmarks)`` — face id 0,
         the frame's position, its grey image (H, W) uint8 and the stored landmarks (68, 2)
@@ -294,15 +332,16 @@ def perceive(frames: Iterable[Frame], tracker, emotion_model, *, lost_residual: 
                            features_fn=features_fn, baseline_frames=baseline_frames,
                            baseline_estimator=baseline_estimator,
                            baseline_bandwidth=baseline_bandwidth, max_novelty=max_novelty,
-                           max_residual_ratio=max_residual_ratio, t0=t0,
-                           fits_rejected=int(getattr(tracker, "rejected", 0)))
+                           max_residual_ratio=max_residual_ratio, max_residual_z=max_residual_z,
+                           t0=t0, fits_rejected=int(getattr(tracker, "rejected", 0)))
 
 
 def face_perception(times: list, lms: list, res: list, conv: list, found: list, det: list,
                     iters: list, n_points: int | None, emotion_model, *, features_fn: Callable,
                     baseline_frames: int, max_novelty: float, t0: float,
                     baseline_estimator: str = "mode", baseline_bandwidth: float = 2.0,
-                    max_residual_ratio: float = 0.0, fits_rejected: int = 0) -> Perception:
+                    max_residual_ratio: float = 0.0, max_residual_z: float = 0.0,
+                    fits_rejected: int = 0) -> Perception:
     """One face's :class:`Perception` from its per-frame fit records (n frames, at least one a
     face frame): landmarks, features and the network's level of every face frame, in one call.
 
@@ -316,7 +355,7 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
     n_points : int or None
         Landmarks per shape (None: 68).
     emotion_model, features_fn, baseline_frames, max_novelty, baseline_estimator,
-    baseline_bandwidth, max_residual_ratio
+    baseline_bandwidth, max_residual_ratio, max_residual_z
         As :func:`perceive` (the baseline and the median residual are this face's own: one
         person).
     t0 : float
@@ -340,7 +379,11 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
     if baseline_frames > 0:
         ref_rows = ref_rows[:baseline_frames]
     res_median = float(np.median(residual[ref_rows])) if ref_rows.size else float("nan")
-    occluded = fit_outliers(residual, found_a, float(max_residual_ratio), res_median)
+    # its spread over every face frame, though: a few seconds are too few to estimate it (with
+    # baseline_frames = 75, cap12's first 3 s gave a spread that gated 42-65 % of later frames)
+    spread = residual_spread(residual[found_a & np.isfinite(residual)], res_median)
+    occluded = fit_outliers(residual, found_a, float(max_residual_ratio), res_median,
+                            max_z=float(max_residual_z), spread=spread)
     base, base_rows = None, 0
     if getattr(emotion_model, "baseline", "none") == "median":
         from ..emotion import person_baseline
@@ -371,7 +414,8 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
                       feature_names=list(names), raw_level=level, seconds=seconds,
                       baseline=base, baseline_rows=base_rows, novelty=novelty, trusted=trusted,
                       max_novelty=float(max_novelty), fits_rejected=int(fits_rejected),
-                      max_residual_ratio=float(max_residual_ratio), residual_median=res_median)
+                      max_residual_ratio=float(max_residual_ratio), residual_median=res_median,
+                      max_residual_z=float(max_residual_z), residual_spread=spread)
 
 
 # ------------------------------------------------------------------------------------- HOAP-3

@@ -63,6 +63,9 @@ class ReactSettings(Settings):
     max_residual_ratio : float
         Occlusion gate: a face frame whose fit residual is above this many times the face's
         median residual is untrusted (0 = off, <= 100; :func:`~emoreact.pipeline.react.fit_outliers`).
+    max_residual_z : float
+        ... and so is one more than this many robust sd of the residual above that median (0 =
+        off, <= 1000).
     onset_s : float
         A gesture starts after this long a run of trusted frames calling for it, s (0.5: the
         robot answers macro-expressions, 0.5-4 s, and not briefer facial movements such as
@@ -124,6 +127,7 @@ class ReactSettings(Settings):
     absent_scan_every: int = 5
     max_novelty: float = 4.0
     max_residual_ratio: float = 2.0
+    max_residual_z: float = 6.0
     onset_s: float = 0.5
     faces: str = "largest"
     person: str = "largest"
@@ -164,6 +168,7 @@ class ReactSettings(Settings):
         self.check_number("max_novelty", 0.0, what="[react] max_novelty / --max-novelty (0 = off)")
         self.check_number("max_residual_ratio", 0.0, 100.0,
                           what="[react] max_residual_ratio (0 = off)")
+        self.check_number("max_residual_z", 0.0, 1000.0, what="[react] max_residual_z (0 = off)")
         self.check_number("onset_s", 0.0, what="[react] onset_s (seconds)")
         self.check_flag("annotate")
         # a folder of images played at 1e-300 fps would last longer than the universe
