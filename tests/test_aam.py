@@ -217,6 +217,14 @@ def test_detection_and_tracking(split, model):
     assert tr.detections == 2                            # the blank frame, then the first face only
     truth = ds.landmarks[te[2]] + [3, 0]
     assert aam.nme(results[-1].landmarks, truth) < 0.06
+    # a fit from the last frame's runs the finest level only (track_levels, default 1), one
+    # from the detector's box every level; track_levels = 0 runs every level throughout
+    assert results[0].level_iterations[0] > 0
+    assert all(r.level_iterations[0] == 0 for r in results[1:])
+    full = aam.AAMTracker(model, {"track_levels": 0})
+    again = [full.update(np.roll(img, dx, axis=1)) for dx in (0, 1, 2, 3)]
+    assert all(r.level_iterations[0] > 0 for r in again)
+    assert aam.nme(again[-1].landmarks, truth) < 0.06
 
 
 def test_shape_features_invariant_and_meaningful(split):

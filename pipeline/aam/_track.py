@@ -1,5 +1,12 @@
 """Tracking an AAM through a video: each frame starts from the previous frame's fit, and the
-face is re-detected when the fit quality (texture residual) drops or the track is lost."""
+face is re-detected when the fit quality (texture residual) drops or the track is lost.
+
+A fit from the previous frame's runs only the model's finest ``track_levels`` levels (default 1).
+The coarse level's regressors learnt the corrections a start from a Haar box needs, and from a
+start that is already right they move it: on a person the model has not met the track then
+drifts (cap12 with the real faces' fold model that never saw its talker, coarse to fine from
+the last fit: NME 0.094 against dlib, 36 % of frames below 0.08; the finest level alone, as
+react's :class:`~emoreact.pipeline.react.GuardedTracker` does: 0.029, 99.9 %)."""
 
 from __future__ import annotations
 
@@ -29,6 +36,9 @@ class AAMTracker:
         ``residual_threshold``).
     redetect_every : int
         Re-detect periodically anyway, every this many frames (0 = never).
+    track_levels : int
+        A fit from the last frame's runs only the finest this many levels (0 = all; see the
+        module docstring).
 
     Attributes
     ----------
@@ -38,8 +48,10 @@ class AAMTracker:
     """
 
     def __init__(self, model, cfg: Mapping[str, Any] | None = None, *,
-                 redetect_residual: float | None = None, redetect_every: int = 0):
-        options = {"redetect_residual": redetect_residual, "redetect_every": redetect_every}
+                 redetect_residual: float | None = None, redetect_every: int = 0,
+                 track_levels: int = 1):
+        options = {"redetect_residual": redetect_residual, "redetect_every": redetect_every,
+                   "track_levels": track_levels}
         unknown = sorted(set(cfg or {}) - set(options))
         if unknown:
             raise ConfigError(f"AAMTracker: unknown option(s) {unknown} (known: {sorted(options)})")
@@ -48,6 +60,7 @@ class AAMTracker:
         thr = options["redetect_residual"]
         self.redetect_residual = float(model.residual_threshold if thr is None or thr <= 0 else thr)
         self.redetect_every = int(options["redetect_every"] or 0)
+        self.track_levels = int(options["track_levels"] or 0)
         self.last: FitResult | None = None
         self.frames = 0
         self.detections = 0
@@ -71,7 +84,8 @@ class AAMTracker:
         else:
             # from the last frame's fit: no mirrored second fit (AAM.mirror_fit) and no retry
             # from shifted starts (AAM.retry_shifts), as in react: a failed one re-detects
-            res = fit_aam(self.model, gray, self.last.landmarks, mirror=False, retry=())
+            res = fit_aam(self.model, gray, self.last.landmarks, mirror=False, retry=(),
+                          levels=self.track_levels or None)
             if res.residual > self.redetect_residual:
                 fresh = self._detect(gray)
                 if fresh is not None and fresh.residual < res.residual:
