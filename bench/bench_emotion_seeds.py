@@ -16,8 +16,10 @@ Steps, each the product's own command in a scratch folder (single-threaded BLAS)
    features; ``--set SECTION.KEY=VALUE`` goes into OVERLAY), ``prepare video`` (the synthetic
    video with its true levels);
 2. for each seed k: ``emoreact --seed k train`` on those features: held-out (test split) MAE;
-3. for each seed: ``react`` of the real video with ``--model`` (the shipped real-face AAM, default
-   settings): trusted share, smoothed level mean / sd, gestures; and ``react`` of the synthetic
+3. for each seed: ``react`` of the real video with ``--model`` (the shipped real-face AAM, or
+   ``--aam FILE``, e.g. ``bench_real_faces.py --save-video-fold``'s model that never saw the
+   talker; default settings): trusted share, smoothed level mean / sd, gestures; and ``react`` of
+   the synthetic
    video with ``--aam`` (the synthetic-built AAM) and ``--model``: MAE of the smoothed level
    against the truth and its gestures.
 
@@ -25,7 +27,7 @@ A seed's network differs from the shipped one only by its draw, so the real vide
 the seeds are the honest figure for "how often does the robot react to this neutral talker".
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_emotion_seeds.py [--seeds 6]
-        [--set prepare.speech_max=0.2 ...] [--json FILE]
+        [--set prepare.speech_max=0.2 ...] [--aam FILE] [--json FILE]
 """
 
 from __future__ import annotations
@@ -86,12 +88,15 @@ def spread(values: list[float | int | None]) -> dict:
 
 
 def react_both(model: Path, synthetic: Path, synthetic_aam: Path, conf: Path | None = None,
-               who: str = "bench_emotion_seeds") -> tuple[dict, dict]:
-    """``emoreact react`` of the real test video (shipped real-face AAM) and of the synthetic
-    video (``--aam synthetic_aam``), each with ``--model model``: (real, synthetic) summaries."""
+               who: str = "bench_emotion_seeds", real_aam: Path | None = None
+               ) -> tuple[dict, dict]:
+    """``emoreact react`` of the real test video (the shipped real-face AAM, or ``real_aam``)
+    and of the synthetic video (``--aam synthetic_aam``), each with ``--model model``: (real,
+    synthetic) summaries."""
     out = []
+    real_extra = ("--aam", str(real_aam)) if real_aam is not None else ()
     for video, extra, keys in (
-            (VIDEO, (), ("trusted_of_face_frames", "smoothed_level_mean", "smoothed_level_sd",
+            (VIDEO, real_extra, ("trusted_of_face_frames", "smoothed_level_mean", "smoothed_level_sd",
                          "gestures", "gesture_kinds")),
             (synthetic, ("--aam", str(synthetic_aam)),
              ("mae_vs_truth", "trusted_of_face_frames", "gestures", "gesture_kinds"))):
@@ -136,8 +141,12 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                     help="override a config key for the data, the features and the training "
                          "(TOML value), e.g. prepare.speech_max=0.2; repeatable")
+    ap.add_argument("--aam", type=Path, default=None,
+                    help="react to the real video with this landmark model (default: shipped)")
     ap.add_argument("--json", type=Path, default=RESULTS / "bench_emotion_seeds.json")
     args = ap.parse_args()
+    if args.aam is not None and not args.aam.is_file():
+        ap.error(f"--aam {args.aam}: no such file")
     if args.seeds < 1:
         raise SystemExit("bench_emotion_seeds: --seeds must be at least 1")
     if not VIDEO.exists():
@@ -149,7 +158,8 @@ def main() -> None:
         ap.error(str(exc))
     work = Path(tempfile.mkdtemp(prefix="bench_emotion_seeds_"))
     report: dict = {"bench": "bench_emotion_seeds", "video": str(VIDEO), "seeds": args.seeds,
-                    "overrides": cfg, "per_seed": []}
+                    "overrides": cfg, "real_video_aam": str(args.aam) if args.aam else "shipped",
+                    "per_seed": []}
     try:
         conf = None
         if cfg:
@@ -177,8 +187,9 @@ def main() -> None:
             with h5py.File(model, "r") as f:
                 metrics = _attr(f.attrs["metrics"])
             row: dict = {"seed": k, "model": model.name, "held_out_mae": r4(metrics["test"]["mae"])}
-            row["real_video"], row["synthetic_video"] = react_both(model, synthetic,
-                                                                  data / "aam.h5", conf)
+            row["real_video"], row["synthetic_video"] = react_both(
+                model, synthetic, data / "aam.h5", conf,
+                real_aam=args.aam.resolve() if args.aam is not None else None)
             log(f"seed {k}: held-out MAE {row['held_out_mae']}, real video "
                 f"{row['real_video']['gestures']} gestures {row['real_video']['gesture_kinds']}, "
                 f"synthetic MAE {row['synthetic_video']['mae_vs_truth']}")
