@@ -67,7 +67,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _peers import DLIB_PKGS, RESULTS, ensure_dlib_model, ensure_venv  # noqa: E402
 from bench_real_faces import (DLIB_CACHE, GOOD, VIDEO, dlib_on_video, parse_sets,  # noqa: E402
-                              r4, reaction_summary, run_react, sha256)
+                              r4, reaction_summary, run_react, sha256, write_config)
 
 #: variant name -> what it stands for (the transforms are in :func:`transform`)
 CONDITIONS = {
@@ -217,21 +217,6 @@ def nme_stats(pred: np.ndarray, truth: np.ndarray, found: np.ndarray) -> dict:
             "p90": r4(np.percentile(e, 90)), "frac_below_0.08": r4(np.mean(e < GOOD))}
 
 
-def config_file(path: Path, *sections: dict) -> Path | None:
-    """The ``--config`` file of a run: the sections (``{section: {key: value}}``) merged in order
-    and written to ``path``; None when they are all empty (the defaults)."""
-    from emoreact.pipeline.config import dumps_toml
-
-    merged: dict = {}
-    for sec in sections:
-        for name, keys in sec.items():
-            merged.setdefault(name, {}).update(keys)
-    if not merged:
-        return None
-    path.write_text(dumps_toml(merged))
-    return path
-
-
 def react_levels(video: Path, config: Path | None, extra: tuple[str, ...] = ()
                  ) -> tuple[dict, dict | None]:
     """(info, arrays of reaction.h5 or None); ``extra`` after ``react VIDEO`` (``--aam``)."""
@@ -254,7 +239,7 @@ def react_levels(video: Path, config: Path | None, extra: tuple[str, ...] = ()
 def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str], extra: tuple = (),
            sets: dict | None = None) -> dict:
     out: dict = {}
-    config = config_file(tmp / "part_a.toml", sets or {})
+    config = write_config(tmp / "part_a.toml", sets or {})
     truth_found = ref["found"].astype(bool)
     for name in conditions:
         what = CONDITIONS[name]
@@ -307,10 +292,10 @@ def part_a(frames, fps, ref, dlib_py, tmp: Path, conditions: list[str], extra: t
 
 def part_b(frames, fps, ref, tmp: Path, extra: tuple = (), sets: dict | None = None) -> dict:
     sets = sets or {}
-    default = config_file(tmp / "baseline_default.toml", sets)
-    median = config_file(tmp / "baseline_median.toml", sets,
+    default = write_config(tmp / "baseline_default.toml", sets)
+    median = write_config(tmp / "baseline_median.toml", sets,
                          {"react": {"baseline_estimator": "median"}})
-    first = config_file(tmp / "baseline_first.toml", sets,
+    first = write_config(tmp / "baseline_first.toml", sets,
                         {"react": {"baseline_frames": BASELINE_FIRST}})
     out: dict = {}
     found = ref["found"].astype(bool)

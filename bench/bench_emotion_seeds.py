@@ -51,7 +51,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _peers import RESULTS  # noqa: E402
 from bench_real_faces import (VIDEO, _attr, emoreact_command, parse_sets, r4,  # noqa: E402
-                              reaction_summary, run_react)
+                              reaction_summary, run_react, write_config)
 
 REPO = HERE.parent
 
@@ -70,14 +70,6 @@ def emoreact(out: Path, *args: str, config: Path | None = None, seed: int | None
     if r.returncode:
         lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()] or [f"exit {r.returncode}"]
         raise SystemExit(f"bench_emotion_seeds: `emoreact {' '.join(args)}` failed: {lines[-1]}")
-
-
-def write_overlay(path: Path, cfg: dict) -> None:
-    lines = []
-    for section, keys in cfg.items():
-        lines.append(f"[{section}]")
-        lines += [f"{k} = {json.dumps(v)}" for k, v in keys.items()]
-    path.write_text("\n".join(lines) + "\n")
 
 
 def spread(values: list[float | int | None]) -> dict:
@@ -161,10 +153,7 @@ def main() -> None:
                     "overrides": cfg, "real_video_aam": str(args.aam) if args.aam else "shipped",
                     "per_seed": []}
     try:
-        conf = None
-        if cfg:
-            conf = work / "overlay.toml"
-            write_overlay(conf, cfg)
+        conf = write_config(work / "overlay.toml", cfg)
         data = work / "data"
         log("prepare, fit-aam, prepare video")
         emoreact(data, "prepare", config=conf)

@@ -573,6 +573,22 @@ def parse_sets(items: list[str], known: dict | None = None) -> dict:
     return out
 
 
+def write_config(path: Path, *sections: dict) -> Path | None:
+    """A ``--config`` file for the product's commands: the sections (``{section: {key: value}}``,
+    e.g. :func:`parse_sets`'s) merged in order and written to ``path`` as TOML; None (nothing
+    written: the defaults) when they are all empty."""
+    from emoreact.pipeline.config import dumps_toml
+
+    merged: dict = {}
+    for sec in sections:
+        for name, keys in sec.items():
+            merged.setdefault(name, {}).update(keys)
+    if not merged:
+        return None
+    path.write_text(dumps_toml(merged))
+    return path
+
+
 def emoreact_command() -> list[str]:
     """The product's command as the bench runs it: the venv's ``emoreact`` beside this Python."""
     exe = Path(sys.executable).parent / "emoreact"

@@ -85,7 +85,7 @@ class AAMTracker:
             # from the last frame's fit: no mirrored second fit (AAM.mirror_fit) and no retry
             # from shifted starts (AAM.retry_shifts), as in react: a failed one re-detects
             res = fit_aam(self.model, gray, self.last.landmarks, mirror=False, retry=(),
-                          levels=self.track_levels or None)
+                          levels=self.track_levels)
             if res.residual > self.redetect_residual:
                 fresh = self._detect(gray)
                 if fresh is not None and fresh.residual < res.residual:

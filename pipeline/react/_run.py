@@ -381,7 +381,7 @@ def face_perception(times: list, lms: list, res: list, conv: list, found: list, 
     res_median = float(np.median(residual[ref_rows])) if ref_rows.size else float("nan")
     # its spread over every face frame, though: a few seconds are too few to estimate it (with
     # baseline_frames = 75, cap12's first 3 s gave a spread that gated 42-65 % of later frames)
-    spread = residual_spread(residual[found_a & np.isfinite(residual)], res_median)
+    spread = residual_spread(residual[found_a], res_median)
     occluded = fit_outliers(residual, found_a, float(max_residual_ratio), res_median,
                             max_z=float(max_residual_z), spread=spread)
     base, base_rows = None, 0

@@ -159,7 +159,8 @@ class GuardedTracker(AAMTracker):
 
     def __init__(self, model, settings: ReactSettings | None = None):
         s = ReactSettings() if settings is None else settings
-        super().__init__(model, redetect_every=0)  # re-detection is decided here
+        # re-detection is decided here; a tracked fit's levels as the plain tracker's
+        super().__init__(model, redetect_every=0, track_levels=int(s.track_levels))
         self.base_threshold = float(model.residual_threshold)
         self.factor = float(s.redetect_factor)
         self.size_ratio = float(s.size_ratio)
@@ -170,7 +171,6 @@ class GuardedTracker(AAMTracker):
         self.lost_residual = float(s.lost_residual)
         self.crop = float(s.crop)
         self.search = float(s.search)
-        self.track_levels = int(s.track_levels)
         self.track_predict = bool(s.track_predict)
         self.track_refit = float(s.track_refit)
         self._velocity: np.ndarray | None = None
@@ -396,7 +396,7 @@ class GuardedTracker(AAMTracker):
         last = self.last.landmarks
         init = last if self._velocity is None or not self.track_predict else \
             last + self._velocity.astype(last.dtype)
-        res = self._fit(gray, init, levels=self.track_levels or None)
+        res = self._fit(gray, init, levels=self.track_levels)
         if (self.track_levels and self.track_refit and self._recent
                 and res.residual > self.track_refit * float(np.median(self._recent))):
             self.refits += 1
