@@ -843,24 +843,32 @@ VOLATILE_ATTRS = frozenset({"created", "inputs", "robot", "build_seconds", "ms_m
 VOLATILE_ARRAYS = frozenset({"time_ms", "detect_ms", "curve/time_s", "evaluation/fit_seconds"})
 
 
-def _stable(v: Any) -> Any:
+def _stable(v: Any, floats: bool = True) -> Any:
     if isinstance(v, dict):
-        return {k: _stable(x) for k, x in v.items() if k not in VOLATILE_ATTRS}
+        return {k: _stable(x, floats) for k, x in v.items() if k not in VOLATILE_ATTRS}
     if isinstance(v, (list, tuple)):
-        return [_stable(x) for x in v]
+        return [_stable(x, floats) for x in v]
     if isinstance(v, np.ndarray):
-        return _stable(v.tolist())
+        return _stable(v.tolist(), floats)
     if isinstance(v, np.generic):
-        return v.item()
+        v = v.item()
+    if not floats and isinstance(v, float):
+        return "<float>"
     return v
 
 
-def artefact_differences(a: str | os.PathLike, b: str | os.PathLike) -> list[str]:
+def artefact_differences(a: str | os.PathLike, b: str | os.PathLike, *,
+                         floats: bool = True) -> list[str]:
     """What differs between two artefacts, bit for bit, apart from the volatile fields
     (:data:`VOLATILE_ATTRS`, :data:`VOLATILE_ARRAYS`); an empty list means identical.
 
     Every array is compared by dtype, shape and bytes; every root attribute (the stored config
-    text included) by value.
+    text included) by value. With ``floats=False`` the floating-point content is compared by
+    dtype and shape only (float arrays, and float values inside attributes): what must still
+    match when two machines whose CPUs round sums differently build the same artefact (numpy,
+    OpenBLAS and OpenCV pick their SIMD kernels by CPU, so the last bits of a build differ
+    between, e.g., an AVX-512 and an AVX2 machine, and a PCA or a trained network can then
+    differ by more than rounding while doing the same work).
     """
     ra, rb = read_artefact(a, None, None), read_artefact(b, None, None)
     out: list[str] = []
@@ -871,12 +879,12 @@ def artefact_differences(a: str | os.PathLike, b: str | os.PathLike) -> list[str
         x, y = np.asarray(ra[name]), np.asarray(rb[name])
         if x.dtype != y.dtype or x.shape != y.shape:
             out.append(f"array {name}: {x.dtype}{x.shape} vs {y.dtype}{y.shape}")
-        elif x.tobytes() != y.tobytes():
+        elif (floats or x.dtype.kind not in "fc") and x.tobytes() != y.tobytes():
             out.append(f"array {name}: values differ")
     ha, hb = read_header(a), read_header(b)
     for key in sorted(set(ha) | set(hb)):
         if key in VOLATILE_ATTRS:
             continue
-        if _stable(ha.get(key)) != _stable(hb.get(key)):
+        if _stable(ha.get(key), floats) != _stable(hb.get(key), floats):
             out.append(f"attribute {key} differs")
     return out

@@ -1,7 +1,8 @@
 """The models ``emoreact react`` needs and where each comes from.
 
 emoreact ships one of each in the package (``datasets/models/``, rebuilt bit for bit by
-``make models``; provenance in ``datasets/README.md``), so ``emoreact react video.mp4`` works in an
+``make models`` on a CPU with the same float kernels, to within rounding on another; provenance
+in ``datasets/README.md``), so ``emoreact react video.mp4`` works in an
 empty folder:
 
 =================  ===================  ==================  =====================================
@@ -38,6 +39,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -217,7 +219,8 @@ def build_shipped_models(*, faces: Path, dest: Path, workdir: Path | None = None
 
     Every step is the ordinary ``emoreact`` command (the program, as ``make models`` would run
     it) in its own process, with single-threaded BLAS (the shipped files are compared bit for bit
-    with rebuilds). Returns the written files.
+    with rebuilds); the synthetic and the real scratch runs' chains run side by side. Returns the
+    written files.
 
     Raises
     ------
@@ -231,17 +234,27 @@ def build_shipped_models(*, faces: Path, dest: Path, workdir: Path | None = None
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
         runs = {"synthetic": Path(tmp) / "synthetic", "real": Path(tmp) / "real"}
-        for run, args in RECIPE:
-            cmd = [sys.executable, "-m", "emoreact.cli.main", "--quiet", "--out", str(runs[run])]
-            if run == "real":
-                cmd += ["--config", str(real_faces_config())]
-            cmd += [a.format(faces=faces) for a in args]
-            echo(" ".join(["emoreact", *cmd[3:]]))
-            r = subprocess.run(cmd, env=env, capture_output=True, text=True)
-            if r.returncode:
-                last = (r.stderr.strip().splitlines() or ["(no message)"])[-1]
-                raise InputError(f"building the shipped models: `emoreact {' '.join(args)}` "
-                                 f"failed: {last}")
+
+        def chain(run: str) -> None:
+            for name, args in RECIPE:
+                if name != run:
+                    continue
+                cmd = [sys.executable, "-m", "emoreact.cli.main", "--quiet", "--out", str(runs[run])]
+                if run == "real":
+                    cmd += ["--config", str(real_faces_config())]
+                cmd += [a.format(faces=faces) for a in args]
+                echo(" ".join(["emoreact", *cmd[3:]]))
+                r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+                if r.returncode:
+                    last = (r.stderr.strip().splitlines() or ["(no message)"])[-1]
+                    raise InputError(f"building the shipped models: `emoreact {' '.join(args)}` "
+                                     f"failed: {last}")
+
+        # the two scratch runs share nothing, so they run side by side (each step single-threaded:
+        # on 2 cores the rebuild takes the longer chain's time, not the sum)
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            for job in [pool.submit(chain, run) for run in runs]:
+                job.result()
         dest.mkdir(parents=True, exist_ok=True)
         written = []
         for name, (run, file) in PRODUCTS.items():

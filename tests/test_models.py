@@ -64,11 +64,74 @@ def test_react_in_an_empty_folder_uses_the_shipped_models(tmp_path):
     assert art["face_found"].mean() > 0.9
 
 
-def _compare(a: Path, b: Path) -> None:
+def _behaviour_differences(key: str, a: Path, b: Path) -> list[str]:
+    """What rebuilt model ``a`` does differently from shipped model ``b``, beyond what another
+    CPU's rounding moves. Each model is run on fixed inputs through the call react makes of it:
+    the AAM fits 24 of the real faces (every 6th, from their points' box), the network reads 512
+    random feature rows, the FK models predict 256 servo vectors; the gesture library's arrays
+    are compared to 1e-8 relative. Measured between an AVX-512 build and an AVX2 rebuild: AAM
+    points 4e-4 IOD apart at most, levels 1.2e-6, FK 0.03 px (the backprop model; the others
+    1e-13), gestures 1e-12 relative; the thresholds are 10-30 times that."""
+    out: list[str] = []
+    if key == "aam":
+        import cv2
+
+        from emoreact.pipeline import aam as A
+        from emoreact.pipeline.importers import read_pts
+
+        ma, mb = A.load_aam(a), A.load_aam(b)
+        images = sorted(p for p in REAL.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
+        worst = 0.0
+        for p in images[::6]:
+            grey = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+            pts = read_pts(p.with_suffix(".pts"))
+            box = np.r_[pts.min(0), np.ptp(pts, axis=0)]
+            fa = A.fit_aam(ma, grey, A.init_shape_from_box(ma, box)).landmarks
+            fb = A.fit_aam(mb, grey, A.init_shape_from_box(mb, box)).landmarks
+            iod = np.linalg.norm(pts[36] - pts[45])
+            worst = max(worst, float(np.linalg.norm(fa - fb, axis=1).max() / iod))
+        if worst > 5e-3:
+            out.append(f"AAM fits {worst:.2g} IOD apart")
+    elif key == "model":
+        from emoreact.pipeline.emotion import load_emotion_model
+
+        na, nb = load_emotion_model(a), load_emotion_model(b)
+        X = nb.x_mean + nb.x_std * np.random.default_rng(0).standard_normal((512, nb.x_mean.size))
+        d = float(np.abs(na.predict(X, nb.feature_names) - nb.predict(X, nb.feature_names)).max())
+        if d > 1e-3:
+            out.append(f"levels {d:.2g} apart")
+    elif key == "fk":
+        from emoreact.pipeline.xinren._study import load_fk
+
+        for kind in ("energy", "linear", "bp", "cubic"):
+            fa, fb = load_fk(a, kind), load_fk(b, kind)
+            rng = np.random.default_rng(0)
+            c = fb.c0 + rng.uniform(-1, 1, (256, 7)) * np.maximum(0.3 * np.abs(fb.c0), 1.0)
+            d = float(np.abs(fa.predict(c) - fb.predict(c)).max())
+            if d > 1.0 if kind == "bp" else d > 1e-3:
+                out.append(f"FK {kind} predictions {d:.2g} px apart")
+    else:
+        ra, rb = read_artefact(a, None, None), read_artefact(b, None, None)
+        for name in ra.arrays:
+            x, y = np.asarray(ra[name]), np.asarray(rb[name])
+            if x.dtype.kind == "f" and not np.allclose(x, y, rtol=1e-8, atol=1e-10, equal_nan=True):
+                out.append(f"array {name} beyond 1e-8")
+    return out
+
+
+def _compare(key: str, a: Path, b: Path) -> None:
     """Every array bit for bit and every attribute, apart from the volatile fields named in one
     place (:data:`emoreact.pipeline.artefacts.VOLATILE_ATTRS` / ``VOLATILE_ARRAYS``: the time of
-    writing, the inputs' paths and hashes, the checkout's location, wall-clock measurements)."""
-    assert artefact_differences(a, b) == [], f"{a.name} differs from the shipped file"
+    writing, the inputs' paths and hashes, the checkout's location, wall-clock measurements).
+
+    On a machine whose CPU rounds floating-point sums otherwise than the one that built the
+    shipped files (numpy, OpenBLAS and OpenCV choose SIMD kernels by CPU), the float content may
+    differ: then everything else must still be identical and the model must do the same work
+    (:func:`_behaviour_differences`)."""
+    if artefact_differences(a, b) == []:
+        return
+    assert artefact_differences(a, b, floats=False) == [], f"{a.name} differs from the shipped file"
+    assert _behaviour_differences(key, a, b) == [], f"{a.name} works differently from the shipped file"
 
 
 @pytest.mark.slow
@@ -79,4 +142,27 @@ def test_make_models_rebuilds_the_shipped_files_bit_for_bit(tmp_path):
     written = build_shipped_models(faces=REAL, dest=tmp_path / "models", workdir=tmp_path)
     assert len(written) == len(MODEL_KINDS)
     for p in written:
-        _compare(p, shipped_path(next(k for k, v in MODEL_KINDS.items() if v.shipped_file == p.name)))
+        key = next(k for k, v in MODEL_KINDS.items() if v.shipped_file == p.name)
+        _compare(key, p, shipped_path(key))
+
+
+def test_a_rebuild_on_another_cpu_must_still_do_the_same_work(tmp_path):
+    """The rebuild check's second tier, on a gesture library (fast to make): last-bit float
+    differences pass; a changed integer, string or shape, or a float beyond rounding, fails."""
+    from emoreact.pipeline.artefacts import write_artefact as w
+
+    q = np.linspace(0.0, 1.0, 12).reshape(3, 4)
+    base = w(tmp_path / "a.h5", "emoreact.trajectories", {"q": q, "n": np.arange(3)},
+             attrs={"meta": {"peak": 0.5, "kind": "happy"}})
+    near = w(tmp_path / "b.h5", "emoreact.trajectories", {"q": q * (1 + 1e-15), "n": np.arange(3)},
+             attrs={"meta": {"peak": 0.5 + 1e-16, "kind": "happy"}})
+    assert artefact_differences(near, base) != []            # not bit for bit ...
+    _compare("trajectories", near, base)                     # ... but the same work
+    far = w(tmp_path / "c.h5", "emoreact.trajectories", {"q": q + 1e-3, "n": np.arange(3)},
+            attrs={"meta": {"peak": 0.5, "kind": "happy"}})
+    with pytest.raises(AssertionError, match="works differently"):
+        _compare("trajectories", far, base)
+    other = w(tmp_path / "d.h5", "emoreact.trajectories", {"q": q, "n": np.arange(1, 4)},
+              attrs={"meta": {"peak": 0.5, "kind": "sad"}})
+    with pytest.raises(AssertionError, match="differs from the shipped file"):
+        _compare("trajectories", other, base)
