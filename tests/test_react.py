@@ -216,6 +216,37 @@ def test_bad_frame_sources(tmp_path):
         list(iter_frames(mixed))
 
 
+def test_reading_ahead_gives_the_same_frames_and_errors_and_stops_its_thread(tmp_path):
+    """iter_frames(read_ahead=N) decodes in a background thread: the same frames in the same
+    order, the same error at the same frame, and a loop left early joins the thread."""
+    import threading
+
+    p = tmp_path / "clip.avi"
+    _write_video(p, 12, fourcc="MJPG", fps=12.5)
+    before = threading.active_count()
+    plain = [f.image for f in iter_frames(p)]
+    ahead = list(iter_frames(p, read_ahead=3))
+    assert [f.index for f in ahead] == list(range(12))
+    assert all(np.array_equal(a.image, b) for a, b in zip(ahead, plain))
+    assert len(list(iter_frames(p, max_frames=5, read_ahead=2))) == 5
+    for fr in iter_frames(p, read_ahead=2):
+        if fr.index == 1:
+            break
+    assert threading.active_count() == before  # closed on break: decoder joined, capture freed
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for i, h in enumerate((10, 10, 12)):
+        cv2.imwrite(str(mixed / f"{i}.png"), np.full((h, 10), i, np.uint8))
+    seen = []
+    with pytest.raises(InputError, match="2.png.*differs"):
+        for fr in iter_frames(mixed, read_ahead=4):
+            seen.append(int(fr.image[0, 0, 0]))
+    assert seen == [0, 1] and threading.active_count() == before
+    (mixed / "2.png").write_bytes(b"garbage")
+    with pytest.raises(InputError, match="2.png: not a decodable image"):
+        list(iter_frames(mixed, read_ahead=4))
+
+
 # ----------------------------------------------------------------------------- drawing, files
 
 
@@ -263,6 +294,20 @@ def test_annotated_frame_and_sink(tmp_path):
             sink.write(a)
             raise RuntimeError("interrupted")
     assert not (tmp_path / "b.mp4").exists() and not sink.partial.exists()
+    # encoded in a background thread: the same file; an interruption still leaves none
+    frames = [annotate_frame(img, landmarks=lm, **{**kw, "smoothed": 1.0 + k / 3}) for k in range(9)]
+    for name, q in (("sync.mp4", 0), ("queued.mp4", 2)):
+        with VideoSink(tmp_path / name, FPS, queue_frames=q) as sink:
+            for f in frames:
+                sink.write(f)
+            sink.close()
+    assert (tmp_path / "sync.mp4").read_bytes() == (tmp_path / "queued.mp4").read_bytes()
+    with pytest.raises(RuntimeError):
+        with VideoSink(tmp_path / "c.mp4", FPS, queue_frames=2) as sink:
+            for f in frames:
+                sink.write(f)
+            raise RuntimeError("interrupted")
+    assert not (tmp_path / "c.mp4").exists() and not sink.partial.exists()
 
 
 def test_level_png_and_csv(tmp_path):

@@ -14,6 +14,8 @@ arm is drawn on the image's right.
 from __future__ import annotations
 
 import os
+import queue
+import threading
 from pathlib import Path
 
 import cv2
@@ -262,9 +264,9 @@ def annotate_frame(image: np.ndarray, *, landmarks: np.ndarray | None, box: np.n
     frame = frame.copy()
     H, W = frame.shape[:2]
     if landmarks is not None and np.isfinite(landmarks).all():
-        for x, y in np.asarray(landmarks, dtype=np.float64) * k:
-            cv2.circle(frame, (int(round(x)), int(round(y))), 2 if k == 1 else 3, (0, 255, 0), -1,
-                       cv2.LINE_AA)
+        # rounded at once (np.rint rounds half to even, as round() did point by point)
+        for x, y in np.rint(np.asarray(landmarks, dtype=np.float64) * k).astype(int).tolist():
+            cv2.circle(frame, (x, y), 2 if k == 1 else 3, (0, 255, 0), -1, cv2.LINE_AA)
     if box is not None and np.isfinite(box).all():
         x, y, bw, bh = (np.asarray(box, dtype=np.float64) * k).round().astype(int)
         cv2.rectangle(frame, (x, y), (x + bw, y + bh), (255, 200, 0), 1)
@@ -402,17 +404,45 @@ class VideoSink:
 
     Frames go to ``<name>.partial.mp4``; :meth:`close` renames it to ``path``, :meth:`abort` (or
     an exception inside a ``with`` block) deletes it, so an interrupted run never leaves an
-    annotated video that looks complete.
+    annotated video that looks complete. With ``queue_frames`` > 0 the frames are encoded in a
+    background thread, up to that many waiting (OpenCV encodes with the GIL released, so on a
+    second core the encoding of frame i overlaps the drawing of frame i + 1); the file is the
+    same either way.
     """
 
-    def __init__(self, path: str | os.PathLike, fps: float, fourcc: str = "mp4v"):
+    def __init__(self, path: str | os.PathLike, fps: float, fourcc: str = "mp4v",
+                 queue_frames: int = 0):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.partial = self.path.with_name(self.path.stem + ".partial" + self.path.suffix)
         self.fps = float(fps)
         self.fourcc = fourcc
         self._writer: cv2.VideoWriter | None = None
+        self._queue_frames = int(queue_frames)
+        self._queue: queue.Queue | None = None
+        self._thread: threading.Thread | None = None
+        self._failed: BaseException | None = None
         self.n_frames = 0
+
+    def _encode(self) -> None:
+        while True:
+            frame = self._queue.get()
+            if frame is None:
+                return
+            if self._failed is None:
+                try:
+                    self._writer.write(frame)
+                except BaseException as exc:  # raised in the caller's thread, at its next call
+                    self._failed = exc
+
+    def _join(self) -> None:
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+        if self._failed is not None:
+            exc, self._failed = self._failed, None
+            raise exc
 
     def write(self, frame: np.ndarray) -> None:
         if self._writer is None:
@@ -422,20 +452,40 @@ class VideoSink:
             if not self._writer.isOpened():
                 raise InputError(f"{self.path}: OpenCV cannot write {self.fourcc!r} video here")
             self._size = (w, h)
+            if self._queue_frames > 0:
+                self._queue = queue.Queue(maxsize=self._queue_frames)
+                self._thread = threading.Thread(target=self._encode, name="emoreact-encode",
+                                                daemon=True)
+                self._thread.start()
         if (frame.shape[1], frame.shape[0]) != self._size:
             raise ValueError(f"frame size {frame.shape[1]}x{frame.shape[0]} != {self._size}")
-        self._writer.write(np.ascontiguousarray(frame))
+        if self._failed is not None:
+            self._join()
+        frame = np.ascontiguousarray(frame)
+        if self._thread is not None:
+            self._queue.put(frame)
+        else:
+            self._writer.write(frame)
         self.n_frames += 1
 
     def close(self) -> Path:
         if self._writer is None:
             raise InputError(f"{self.path}: no frames to write")
+        try:
+            self._join()
+        except BaseException:
+            self.abort()
+            raise
         self._writer.release()
         self._writer = None
         os.replace(self.partial, self.path)
         return self.path
 
     def abort(self) -> None:
+        try:
+            self._join()
+        except BaseException:  # the run is failing already: its own error is the one to show
+            pass
         if self._writer is not None:
             self._writer.release()
             self._writer = None

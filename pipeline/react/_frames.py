@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import math
 import os
+import queue
 import re
+import threading
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -248,7 +250,7 @@ def check_playable(info: VideoInfo, max_frames: int | None = None,
 
 def iter_frames(path: str | os.PathLike, folder_fps: float = 25.0,
                 max_frames: int | None = None,
-                report: DecodeReport | None = None) -> Iterator[Frame]:
+                report: DecodeReport | None = None, read_ahead: int = 0) -> Iterator[Frame]:
     """Decode a video file or a folder of images frame by frame.
 
     Parameters
@@ -262,6 +264,10 @@ def iter_frames(path: str | os.PathLike, folder_fps: float = 25.0,
     report : DecodeReport, optional
         Filled when decoding ends: frames decoded against those the container declares. A
         truncated video also gives an :class:`~emoreact.pipeline.errors.EmoreactWarning`.
+    read_ahead : int
+        Decode up to this many frames ahead in a background thread (0: decode in the caller's
+        thread). Same frames, same order, same errors; on a second core the decoding then
+        overlaps the caller's work on each frame.
 
     Yields
     ------
@@ -278,16 +284,20 @@ def iter_frames(path: str | os.PathLike, folder_fps: float = 25.0,
     info = probe_video(path, folder_fps)
     limit = info.n_frames if max_frames is None and info.kind == "folder" else max_frames
     if info.kind == "folder":
-        for i, f in enumerate(_folder_images(info.path)):
-            if limit is not None and i >= limit:
-                return
-            img = _read_image(f)
-            if img is None:
-                raise InputError(f"{f}: not a decodable image")
-            if img.shape[:2] != (info.height, info.width):
-                raise InputError(f"{f}: frame size {img.shape[1]}x{img.shape[0]} differs from the "
-                                 f"first frame's {info.width}x{info.height}")
-            yield Frame(i, i / info.fps, img)
+        files = _folder_images(info.path)[:limit]
+        images: Iterator = (_read_image(f) for f in files)
+        if read_ahead > 0:
+            images = _ahead(images, read_ahead)
+        try:
+            for i, (f, img) in enumerate(zip(files, images)):
+                if img is None:
+                    raise InputError(f"{f}: not a decodable image")
+                if img.shape[:2] != (info.height, info.width):
+                    raise InputError(f"{f}: frame size {img.shape[1]}x{img.shape[0]} differs "
+                                     f"from the first frame's {info.width}x{info.height}")
+                yield Frame(i, i / info.fps, img)
+        finally:
+            images.close()  # a read-ahead thread is joined
         if report is not None:
             report._finish(min(info.n_frames, limit or info.n_frames), info.fps, limit,
                            info.n_frames)
@@ -296,15 +306,91 @@ def iter_frames(path: str | os.PathLike, folder_fps: float = 25.0,
     try:
         declared = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         i = 0
-        while limit is None or i < limit:
-            ok, img = cap.read()
-            if not ok or img is None:
-                break
-            yield Frame(i, i / info.fps, _as_bgr(img))
-            i += 1
+        images = _reads(cap, limit)
+        if read_ahead > 0:
+            images = _ahead(images, read_ahead)
+        try:
+            for img in images:
+                yield Frame(i, i / info.fps, img)
+                i += 1
+        finally:
+            close = getattr(images, "close", None)
+            if close is not None:
+                close()  # joins the decoding thread before the capture is released
         report = DecodeReport() if report is None else report
         report._finish(i, info.fps, limit, max(declared, 0))
         if report.truncated:
             warnings.warn(report.message(info.path), EmoreactWarning, stacklevel=2)
     finally:
         cap.release()
+
+
+
+_END = object()
+
+
+def io_depth() -> int:
+    """Frames react decodes (and encodes) ahead in background threads: 4 when this process may
+    run on more than one core, else 0 (on one core a thread only adds switches)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        cores = os.cpu_count() or 1
+    return 4 if cores > 1 else 0
+
+
+def _ahead(items: Iterator, depth: int) -> Iterator:
+    """Yield ``items`` in order while a background thread computes the next ``depth``.
+
+    OpenCV decodes with the GIL released, so on a machine with a second core the decoding of
+    frame i + 1 overlaps the caller's work on frame i. An exception raised by ``items`` is
+    raised here, where it happened in the sequence. Closing this iterator early (``break``, an
+    error in the caller) stops and joins the thread before returning, so the caller may then
+    release what ``items`` reads from. ``items`` must not warn (warnings are not thread-local
+    before Python 3.14): the callers give theirs in their own thread.
+    """
+    q: queue.Queue = queue.Queue(maxsize=max(1, int(depth)))
+    stop = threading.Event()
+
+    def put(item) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if not put(item):
+                    return
+        except BaseException as exc:  # handed to the consumer, raised there
+            put((_END, exc))
+            return
+        put((_END, None))
+
+    worker = threading.Thread(target=produce, name="emoreact-decode", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = q.get()
+            if type(item) is tuple and len(item) == 2 and item[0] is _END:
+                if item[1] is not None:
+                    raise item[1]
+                return
+            yield item
+    finally:
+        stop.set()
+        worker.join()
+
+
+def _reads(cap: cv2.VideoCapture, limit: int | None) -> Iterator[np.ndarray]:
+    i = 0
+    while limit is None or i < limit:
+        ok, img = cap.read()
+        if not ok or img is None:
+            return
+        yield _as_bgr(img)
+        i += 1

@@ -22,7 +22,7 @@ from ..threads import stage_threads
 from ._draw import VideoSink, annotate_frame
 from ._expression import Expression, ExpressionCrops, base_plan
 from ._gestures import BodyIntent, BodyPose
-from ._frames import DecodeReport, VideoInfo, check_playable, iter_frames, probe_video
+from ._frames import DecodeReport, VideoInfo, check_playable, io_depth, iter_frames, probe_video
 from ._models import ReactionModels
 from ._outputs import plot_level, write_frames_csv
 from ._record import frame_columns, reaction_arrays
@@ -301,10 +301,12 @@ class Reaction:
         base, names = self.base, self.action_names
         body = self.body
         labels = None if body is None else body.labels()
-        frames: Iterable = iter_frames(info.path, info.fps, self.settings.frame_limit)
+        depth = io_depth()
+        frames: Iterable = iter_frames(info.path, info.fps, self.settings.frame_limit,
+                                       read_ahead=depth)
         if progress is not None:
             frames = progress(frames, total=per.n_frames, desc="annotated.mp4", unit="frame")
-        with VideoSink(path, info.fps) as sink:
+        with VideoSink(path, info.fps, queue_frames=depth) as sink:
             for fr in frames:
                 i = fr.index
                 if i >= per.n_frames:
@@ -455,7 +457,8 @@ def react_video(video: str | Path | VideoInfo, *, models: ReactionModels,
     n_expected = min(info.n_frames, limit) if limit else info.n_frames
     from ..aam import shape_features
 
-    frames: Iterable = iter_frames(info.path, float(s.folder_fps), limit, report=decode)
+    frames: Iterable = iter_frames(info.path, float(s.folder_fps), limit, report=decode,
+                                   read_ahead=io_depth())
     if progress is not None:
         frames = progress(frames, total=n_expected, desc=f"react {info.path.stem}", unit="frame")
     faces = None
