@@ -973,6 +973,42 @@ def test_tracked_fits_run_the_finest_levels_only_when_asked(tiny_models):
         assert np.median(err) < 0.12
 
 
+def test_tracked_fits_are_the_mirrored_pair_only_when_asked(tiny_models, monkeypatch):
+    """``[react] track_mirror``: a fit from the last frame's is also fitted in the mirrored frame
+    and the two averaged (fit_aam's ``mirror``); a fit from a Haar box or a refit never is."""
+    from emoreact.pipeline import aam as aam_mod
+    from emoreact.pipeline.react import GuardedTracker
+    from emoreact.pipeline.react import _track
+
+    model = aam_mod.load_aam(tiny_models / "aam.h5")
+    frames, _ = _clip_frames_and_truth(tiny_models)
+    real = _track.fit_aam
+    for mirror in (False, True):
+        calls = []
+
+        def spy(m, image, init, **kw):
+            calls.append((kw.get("levels"), kw.get("mirror")))
+            return real(m, image, init, **kw)
+
+        monkeypatch.setattr(_track, "fit_aam", spy)
+        tr = GuardedTracker(model, ReactSettings(redetect_every=0, track_refit=0.0,
+                                                 track_mirror=mirror))
+        fits = [tr.update(g) for g in frames[:6]]
+        assert all(f is not None for f in fits)
+        tracked = [m for lv, m in calls if lv == 1]
+        assert len(tracked) == 5 and set(tracked) == {mirror}
+        assert all(m is False for lv, m in calls if lv != 1)   # detections: one fit
+        if mirror:
+            # the tracked fit is fit_aam's mirrored average from the same start
+            last = fits[-2].landmarks.astype(np.float64)
+            start = last + (last.mean(0) - fits[-3].landmarks.astype(np.float64).mean(0))
+            part, off = _track.fit_crop(frames[5], start.astype(np.float32), factor=tr.crop,
+                                        most=1.0)
+            pair = real(model, part, start.astype(np.float32) - off.astype(np.float32),
+                        mirror=True, retry=(), levels=1)
+            assert np.allclose(fits[-1].landmarks, pair.landmarks + off, atol=1e-3)
+
+
 def test_a_tracked_fit_starts_where_the_face_is_heading(tiny_models, monkeypatch):
     """``[react] track_predict``: a fit from the last frame's starts from the last fit moved on
     by the motion of its centroid since the fit before (constant velocity), but only when both

@@ -52,7 +52,7 @@ class ReactSettings(Settings):
     neutral_min_frames : int
         XIN-REN's neutral face needs at least this many frames in the neutral band.
     redetect_every, redetect_factor, window, size_ratio, max_shift, max_jump, min_face,
-    lost_residual, crop, search, track_levels, track_predict, track_refit
+    lost_residual, crop, search, track_levels, track_predict, track_refit, track_mirror
         Tracking (:class:`GuardedTracker`).
     absent_after, absent_scan_every : int
         After ``absent_after`` frames in a row without a face, the whole-frame search for one
@@ -123,6 +123,7 @@ class ReactSettings(Settings):
     track_levels: int = 1
     track_predict: bool = True
     track_refit: float = 1.25
+    track_mirror: bool = False
     absent_after: int = 25
     absent_scan_every: int = 5
     max_novelty: float = 4.0
@@ -163,6 +164,7 @@ class ReactSettings(Settings):
         self.check_number("track_levels", 0, integer=True)
         self.check_flag("track_predict")
         self.check_number("track_refit", 0.0, 100.0, what="[react] track_refit (0 = never)")
+        self.check_flag("track_mirror")
         self.check_number("absent_after", 0, integer=True)
         self.check_number("absent_scan_every", 1, integer=True)
         self.check_number("max_novelty", 0.0, what="[react] max_novelty / --max-novelty (0 = off)")

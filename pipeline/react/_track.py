@@ -173,6 +173,7 @@ class GuardedTracker(AAMTracker):
         self.search = float(s.search)
         self.track_predict = bool(s.track_predict)
         self.track_refit = float(s.track_refit)
+        self.track_mirror = bool(s.track_mirror)
         self._velocity: np.ndarray | None = None
         self._recent: deque[float] = deque(maxlen=int(s.window))
         self.box: np.ndarray | None = None
@@ -204,13 +205,13 @@ class GuardedTracker(AAMTracker):
         return max(self.base_threshold, self.factor * float(np.median(self._recent)))
 
     def _fit(self, gray: np.ndarray, init: np.ndarray, *, from_box: bool = False,
-             levels: int | None = None):
+             levels: int | None = None, mirror: bool = False):
         # one fit, never the model's mirrored pair (AAM.mirror_fit): on a video most fits start
         # from the last frame's, and on the real talker even the fits from a Haar box gained
         # nothing measurable from it (trusted frames and NME against dlib the same) and cost
         # perception 200 -> 178 frames/s. Nor the retry from shifted starts (AAM.retry_shifts)
         # of a fit flagged not converged: the tracker's guards re-detect instead
-        mirror, retry = False, (None if from_box else ())
+        retry = None if from_box else ()
         if self.crop <= 0:
             return fit_aam(self.model, gray, init, mirror=mirror, retry=retry, levels=levels)
         # always the crop (most=1), also where it is most of the frame: a track's fits then do
@@ -396,7 +397,7 @@ class GuardedTracker(AAMTracker):
         last = self.last.landmarks
         init = last if self._velocity is None or not self.track_predict else \
             last + self._velocity.astype(last.dtype)
-        res = self._fit(gray, init, levels=self.track_levels)
+        res = self._fit(gray, init, levels=self.track_levels, mirror=self.track_mirror)
         if (self.track_levels and self.track_refit and self._recent
                 and res.residual > self.track_refit * float(np.median(self._recent))):
             self.refits += 1
