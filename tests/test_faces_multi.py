@@ -71,8 +71,11 @@ def models(tiny_model_set):
 
 
 def _react(clip, models, **kw):
+    # the band's low edge sits just above the tiny network's sad reading (~1.0-1.3), so the sad
+    # bout's excess beyond it is a few tenths for a few frames: the onset's evidence bound
+    # (onset_evidence) is off here, the run length alone starts the gestures these tests follow
     return react_video(clip, models=models, settings=ReactSettings(
-        annotate=False, neutral_band=BAND, **kw))
+        annotate=False, neutral_band=BAND, onset_evidence=0.0, **kw))
 
 
 @pytest.fixture(scope="module")

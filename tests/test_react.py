@@ -75,6 +75,36 @@ def test_onset_debounce_ignores_brief_excursions_but_not_sustained_ones():
         schedule_reactions(level, face, FPS, seed_law, onset_frames=0)
 
 
+def test_a_shallow_excursion_must_last_until_its_evidence_reaches_the_bound():
+    """``onset_evidence``: the excess beyond the band summed over the run must reach the bound.
+    A level one beyond the band starts its gesture after the onset run as before; 0.2 beyond
+    needs 0.25 / 0.2 = 1.25 s; a shallow bout shorter than that starts none; an untrusted frame
+    or a return into the band starts the sum again."""
+    face = np.ones(300, bool)
+    deep = np.full(300, 3.0)
+    deep[100:] = 4.5                                   # 1.0 above the band: 0.04 a frame
+    g = schedule_reactions(deep, face, FPS, seed_law, onset_frames=5, onset_evidence=0.25,
+                           band=BAND).gestures
+    assert [(x.kind, x.start) for x in g[:1]] == [("happy", 106)]  # 7 frames to 0.28 >= 0.25
+    shallow = np.full(300, 3.0)
+    shallow[50:70] = 3.7                               # 0.8 s at 0.2 above: 0.16 level-s
+    shallow[100:] = 2.3                                # sustained, 0.2 below
+    plain = schedule_reactions(shallow, face, FPS, seed_law, onset_frames=5).gestures
+    assert [x.kind for x in plain][:2] == ["happy", "sad"]
+    sure = schedule_reactions(shallow, face, FPS, seed_law, onset_frames=5, onset_evidence=0.25,
+                              band=BAND).gestures
+    assert [(x.kind, x.start) for x in sure][:1] == [("sad", 100 + 31)]  # no happy; 32 x 0.008
+    trusted = face.copy()
+    trusted[120] = False                               # the sum starts again after it
+    late = schedule_reactions(shallow, face, FPS, seed_law, trusted=trusted, onset_frames=5,
+                              onset_evidence=0.25, band=BAND).gestures
+    assert late[0].start == 121 + 31
+    with pytest.raises(ConfigError, match="band"):
+        schedule_reactions(deep, face, FPS, seed_law, onset_evidence=0.25)
+    with pytest.raises(ConfigError):
+        schedule_reactions(deep, face, FPS, seed_law, onset_evidence=-1.0, band=BAND)
+
+
 def test_kalman_follows_a_real_step_after_gating():
     raw = np.r_[np.full(50, 3.0), np.full(50, 4.5)]
     out = kalman_level(raw, FPS)

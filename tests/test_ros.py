@@ -56,7 +56,9 @@ def reacted(clip, models, tmp_path_factory):
 @pytest.fixture(scope="module")
 def reacted_cut(models, tmp_path_factory):
     """A 3.2-s talk that turns happy at 2.2 s: the video ends inside the happy gesture, while the
-    robot moves (shipped models: the gesture starts at frame 52 of 81)."""
+    robot moves (shipped models, tracked frames coarse to fine as in ``reacted``: the gesture
+    starts at frame 55 of 81; with the finest level alone this synthetic face's level stays
+    within 0.2 of the band, which the onset's evidence bound does not answer)."""
     from emoreact.pipeline.faces import PrepareSettings, render_video
 
     folder = tmp_path_factory.mktemp("react_cut")
@@ -64,7 +66,7 @@ def reacted_cut(models, tmp_path_factory):
         video_width=160, video_height=120, video_schedule="0:3, 0.6:1.2, 1.6:3, 2.2:4.8, 3.2:4.8"),
         rng=np.random.default_rng(0)).write()
     r = emoreact.react_video(folder / "talk.mp4", models=models,
-                             settings=emoreact.ReactSettings(annotate=False))
+                             settings=emoreact.ReactSettings(annotate=False, track_levels=0))
     return r, r.write(folder / "talk")
 
 

@@ -510,7 +510,8 @@ def react_video(video: str | Path | VideoInfo, *, models: ReactionModels,
     band = tuple(float(b) for b in tcfg.neutral_band)
     onset = max(1, int(round(float(s.onset_s) * fps)))
     sched = schedule_reactions(smoothed, per.face_found, fps, law, trusted=per.trusted,
-                               onset_frames=onset)
+                               onset_frames=onset, onset_evidence=float(s.onset_evidence),
+                               band=band)
     hoap = plan_hoap3(sched, cache, models.library, models.robot)
     xin = imitate_face(per.landmarks, per.face_found, smoothed, models.fk, band=band,
                        xinren=models.xinren, fps=fps,

@@ -94,7 +94,8 @@ class ReactionSchedule:
 
 def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
                        law: GestureLaw, trusted: np.ndarray | None = None,
-                       onset_frames: int = 1) -> ReactionSchedule:
+                       onset_frames: int = 1, onset_evidence: float = 0.0,
+                       band: tuple[float, float] | None = None) -> ReactionSchedule:
     """Plan the gestures frame by frame from the smoothed level.
 
     Parameters
@@ -114,6 +115,17 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
         A gesture starts only after this many consecutive trusted frames call for the same kind
         (1: at the first such frame). A short debounce keeps one stray reading, e.g. the first
         trusted frame after a run of untrusted ones, from committing the robot to a 4–8 s gesture.
+    onset_evidence : float
+        ... and only once the level's excess beyond ``band`` summed over that run (``band[0] -
+        level`` for a sad call, ``level - band[1]`` for a happy one, times ``1 / fps``) reaches
+        this many level-seconds (0: the run's length alone decides). Evidence accumulated to a
+        bound, as in sequential decisions (Wald's sequential test; the drift-diffusion model of
+        Ratcliff 1978): a deep excursion starts the gesture after ``onset_frames``, a shallow one
+        only once it has lasted long enough to be as sure — on a talker the level swings a few
+        tenths past the band for a second at a time (cap12: 3.5 gestures a seed at 0 over 6
+        training seeds, 1.0 at 0.25), while an expression a level beyond it is answered as soon.
+    band : (float, float), optional
+        The neutral band the law holds in; needed when ``onset_evidence`` > 0.
 
     Returns
     -------
@@ -131,6 +143,13 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
     if int(onset_frames) < 1:
         raise ConfigError(f"onset_frames must be at least 1, got {onset_frames}")
     onset = int(onset_frames)
+    need = float(onset_evidence)
+    if not (np.isfinite(need) and need >= 0):
+        raise ConfigError(f"onset_evidence must be >= 0 level-seconds, got {onset_evidence}")
+    if need > 0 and (band is None or len(band) != 2):
+        raise ConfigError("onset_evidence needs the neutral band (band=(low, high))")
+    low, high = (float(band[0]), float(band[1])) if need > 0 else (0.0, 0.0)
+    evidence = 0.0
     streak_kind: str | None = None
     streak = 0
     n = lv.shape[0]
@@ -170,15 +189,18 @@ def schedule_reactions(level: np.ndarray, face_found: np.ndarray, fps: float,
                 kind = law(float(lv[t]))[0]
                 same = kind is not None and kind == streak_kind
                 streak = streak + 1 if same else int(kind is not None)
+                excess = 0.0 if kind is None else max(
+                    0.0, (low - float(lv[t])) if kind == "sad" else (float(lv[t]) - high))
+                evidence = (evidence if same else 0.0) + excess * dt
                 streak_kind = kind
-                if streak >= onset:
+                if streak >= onset and evidence >= need - 1e-12:
                     active = decide(t)
-                    streak, streak_kind = 0, None
+                    streak, streak_kind, evidence = 0, None, 0.0
             else:
-                streak, streak_kind = 0, None
+                streak, streak_kind, evidence = 0, None, 0.0
         elif active is None and not seen:
             hold[t] = True
-            streak, streak_kind = 0, None
+            streak, streak_kind, evidence = 0, None, 0.0
         if active is not None:
             gesture[t] = len(gestures)
             clock[t] = active["clock"]

@@ -70,6 +70,10 @@ class ReactSettings(Settings):
         A gesture starts after this long a run of trusted frames calling for it, s (0.5: the
         robot answers macro-expressions, 0.5-4 s, and not briefer facial movements such as
         micro-expressions or a talker's brow flashes).
+    onset_evidence : float
+        ... and once the level's excess beyond the neutral band, integrated over that run,
+        reaches this many level-seconds (0 = off; 0.25: the 0.5 s at half a level beyond the
+        band; :func:`~emoreact.pipeline.react.schedule_reactions`).
     faces : {"largest", "all"}
         ``"largest"``: one track of the largest face (:class:`GuardedTracker`); ``"all"``: every
         face, each its own track with a stable id and its own level trace (:class:`FaceTracks`).
@@ -130,6 +134,7 @@ class ReactSettings(Settings):
     max_residual_ratio: float = 2.0
     max_residual_z: float = 6.0
     onset_s: float = 0.5
+    onset_evidence: float = 0.25
     faces: str = "largest"
     person: str = "largest"
     max_faces: int = 4
@@ -172,6 +177,8 @@ class ReactSettings(Settings):
                           what="[react] max_residual_ratio (0 = off)")
         self.check_number("max_residual_z", 0.0, 1000.0, what="[react] max_residual_z (0 = off)")
         self.check_number("onset_s", 0.0, what="[react] onset_s (seconds)")
+        self.check_number("onset_evidence", 0.0, 100.0,
+                          what="[react] onset_evidence (level-seconds, 0 = off)")
         self.check_flag("annotate")
         # a folder of images played at 1e-300 fps would last longer than the universe
         self.check_number("folder_fps", 0.1, what="[react] folder_fps (>= 0.1)")
