@@ -131,8 +131,8 @@ class GuardedTracker(AAMTracker):
         than this is never a face), ``crop`` (half-side of the fitting crop in units of the
         shape's size; 0 = whole frame), ``search`` (while tracked, the detector first scans only
         a window this many box widths around the track's face; 0 = the whole frame),
-        ``track_levels``, ``track_predict``, ``track_refit`` (a fit from the last frame's:
-        :meth:`_track_fit`). Default: ``ReactSettings()``.
+        ``track_levels``, ``track_predict``, ``track_refit``, ``track_mirror`` (a fit from the
+        last frame's: :meth:`_track_fit`). Default: ``ReactSettings()``.
 
     Attributes
     ----------
@@ -206,11 +206,13 @@ class GuardedTracker(AAMTracker):
 
     def _fit(self, gray: np.ndarray, init: np.ndarray, *, from_box: bool = False,
              levels: int | None = None, mirror: bool = False):
-        # one fit, never the model's mirrored pair (AAM.mirror_fit): on a video most fits start
-        # from the last frame's, and on the real talker even the fits from a Haar box gained
-        # nothing measurable from it (trusted frames and NME against dlib the same) and cost
-        # perception 200 -> 178 frames/s. Nor the retry from shifted starts (AAM.retry_shifts)
-        # of a fit flagged not converged: the tracker's guards re-detect instead
+        # one fit, not the model's mirrored pair (AAM.mirror_fit), unless a tracked frame asks
+        # for it (track_mirror): on a video most fits start from the last frame's, and on the
+        # real talker even the fits from a Haar box gained nothing measurable from it (trusted
+        # frames and NME against dlib the same) and cost perception 200 -> 178 frames/s; on a
+        # person the model has not met the tracked pair is 7.6 % closer to dlib, at 1.31x the
+        # whole command. Nor the retry from shifted starts (AAM.retry_shifts) of a fit flagged
+        # not converged: the tracker's guards re-detect instead
         retry = None if from_box else ()
         if self.crop <= 0:
             return fit_aam(self.model, gray, init, mirror=mirror, retry=retry, levels=levels)
@@ -385,8 +387,9 @@ class GuardedTracker(AAMTracker):
 
     def _track_fit(self, gray: np.ndarray):
         """The fit from the last frame's: from its shape moved on by the last frame's motion
-        (``track_predict``), the finest ``track_levels`` levels only, refitted with all of them
-        when its residual is ``track_refit`` times the track's median or more.
+        (``track_predict``), the finest ``track_levels`` levels only (as the mirrored pair with
+        ``track_mirror``), refitted with all of them when its residual is ``track_refit`` times
+        the track's median or more.
 
         Measured on ``bench_cameras`` part A's hand-held camera (sway of up to ~6 px a frame on a
         ~150 px face): the finest level alone from the last shape loses the face (median NME
