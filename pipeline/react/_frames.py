@@ -21,7 +21,7 @@ import queue
 import re
 import threading
 import warnings
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -314,9 +314,7 @@ def iter_frames(path: str | os.PathLike, folder_fps: float = 25.0,
                 yield Frame(i, i / info.fps, img)
                 i += 1
         finally:
-            close = getattr(images, "close", None)
-            if close is not None:
-                close()  # joins the decoding thread before the capture is released
+            images.close()  # a read-ahead thread is joined before the capture is released
         report = DecodeReport() if report is None else report
         report._finish(i, info.fps, limit, max(declared, 0))
         if report.truncated:
@@ -325,8 +323,7 @@ def iter_frames(path: str | os.PathLike, folder_fps: float = 25.0,
         cap.release()
 
 
-
-_END = object()
+_END = object()  # the decoder's last item: the sequence ended (its error, if any, beside it)
 
 
 def io_depth() -> int:
@@ -351,6 +348,7 @@ def _ahead(items: Iterator, depth: int) -> Iterator:
     """
     q: queue.Queue = queue.Queue(maxsize=max(1, int(depth)))
     stop = threading.Event()
+    error: list[BaseException] = []
 
     def put(item) -> bool:
         while not stop.is_set():
@@ -367,18 +365,17 @@ def _ahead(items: Iterator, depth: int) -> Iterator:
                 if not put(item):
                     return
         except BaseException as exc:  # handed to the consumer, raised there
-            put((_END, exc))
-            return
-        put((_END, None))
+            error.append(exc)
+        put(_END)
 
     worker = threading.Thread(target=produce, name="emoreact-decode", daemon=True)
     worker.start()
     try:
         while True:
             item = q.get()
-            if type(item) is tuple and len(item) == 2 and item[0] is _END:
-                if item[1] is not None:
-                    raise item[1]
+            if item is _END:
+                if error:
+                    raise error[0]
                 return
             yield item
     finally:
