@@ -21,8 +21,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m compileall -q api cli pipeline
 	touch $(STAMP)
 
+# two workers (pytest-xdist), for the CI machine's 2 cores; `make test JOBS=0` runs the suite in this process
+JOBS ?= 2
 test: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(JOBS)
 
 # The whole system on the embedded synthetic data; stages skip work whose inputs are unchanged.
 reproduce: install

@@ -23,19 +23,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from .pipeline import (ArtefactError, ConfigError, EmoreactError, InputError, LimitViolation,
                        NoFaceError, __version__)
 from .pipeline.registry import ARTEFACTS
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from .pipeline.react import (ModelFiles, Reaction, ReactionModels, ReactSettings,
                                  react_video, reaction_folder)
 
 #: names of :mod:`emoreact.pipeline.react` this package re-exports, imported on first use: the
 #: ``emoreact`` command imports this package before it can catch Ctrl-C or print a one-line
 #: error, and react's modules (OpenCV, h5py, the fitter, the robots) are most of its start-up
+#: (numpy too is imported only inside the functions here, for the same reason)
 _FROM_REACT = ("ModelFiles", "Reaction", "ReactionModels", "ReactSettings", "react_video",
                "reaction_folder")
 
@@ -119,6 +120,8 @@ def fit_faces(image: np.ndarray, models: ReactionModels, *, boxes: np.ndarray | 
     boxes : ndarray, shape (k, 4), optional
         Face boxes to fit instead of detecting them.
     """
+    import numpy as np
+
     from .pipeline.aam import fit_aam, init_shape_from_box
 
     img = np.asarray(image)
@@ -158,6 +161,8 @@ def read_levels(landmarks: np.ndarray, models: ReactionModels, *,
     ndarray, shape (n,)
         Levels in [1, 5]: 1 very sad, 3 neutral, 5 very happy.
     """
+    import numpy as np
+
     from .pipeline.aam import shape_features
 
     lm = np.asarray(landmarks, dtype=np.float32)

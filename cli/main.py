@@ -19,7 +19,6 @@ import click
 
 from ..pipeline import __version__
 from ..pipeline.errors import EmoreactError, EmoreactWarning, ResourceError
-from ._context import RunContext
 
 # name -> "module:function" under emoreact.cli. Add one line per stage command.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -146,6 +145,8 @@ def cli(ctx: click.Context, quiet: bool, debug: bool, seed: int | None,
     \b
     emoreact prepare && emoreact fit-aam && emoreact train && emoreact react video.mp4
     """
+    from ._context import RunContext  # numpy and the config: after main() can catch Ctrl-C
+
     ctx.obj = RunContext.create(quiet=quiet, debug=debug, seed=seed,
                                 config_file=config_file, out_dir=out_dir)
 
@@ -181,6 +182,8 @@ def _one_line_warnings() -> None:
 
 
 def _debug(ctx: click.Context) -> bool:
+    from ._context import RunContext
+
     obj = ctx.find_object(RunContext)
     # the root's parsed --debug covers failures before RunContext exists (a bad --config file)
     # when the CLI runs in-process (main(argv), click's test runner), where sys.argv lacks it

@@ -159,6 +159,24 @@ main(argv)
 """
 
 
+# the console script's own two lines, with every first import of numpy (which the entry point
+# must not need before it can catch Ctrl-C) held 2 s: a window to hit during start-up imports
+_SLOW_IMPORT = """
+import sys, time
+marker, argv = sys.argv[1], sys.argv[2:]
+class HoldNumpy:
+    def find_spec(self, name, path=None, target=None):
+        if name == "numpy":
+            sys.meta_path.remove(self)
+            open(marker, "a").close()
+            time.sleep(2.0)
+        return None
+sys.meta_path.insert(0, HoldNumpy())
+from emoreact.cli.main import main
+main(argv)
+"""
+
+
 def _datasets(group):
     """Every dataset below an HDF5 group."""
     import h5py
@@ -170,9 +188,10 @@ def _datasets(group):
             yield from _datasets(item)
 
 
-def _interrupt(argv, delay, marker=None):
-    """Start a CLI subprocess, SIGINT it ``delay`` s after ``marker`` appears (or after start)."""
-    cmd = [sys.executable, "-c", _SLOW_WRITER, str(marker), *argv] if marker else \
+def _interrupt(argv, delay, marker=None, script=_SLOW_WRITER):
+    """Start a CLI subprocess, SIGINT it ``delay`` s after ``marker`` appears (or after start);
+    with a marker the CLI runs under ``script``, which makes it."""
+    cmd = [sys.executable, "-c", script, str(marker), *argv] if marker else \
         [str(EMOREACT), *argv]
     # the child starts with Ctrl-C's default disposition, as from a terminal: an ignored SIGINT
     # is inherited across exec, and something earlier in a full pytest session leaves it ignored
@@ -227,6 +246,26 @@ def test_ctrl_c_during_a_write_leaves_the_previous_artefact_and_exits_130(run, t
     new = (o / "dataset.h5").read_bytes()
     assert new == old or read_header(o / "dataset.h5")["seed"] == 7
     assert not list(o.glob("*.partial"))
+
+
+def test_ctrl_c_during_start_up_imports_is_one_line_and_exit_130(run, tmp_path):
+    # numpy (and so h5py, OpenCV, the stages) is first imported after main() has taken over
+    # Ctrl-C: an interrupt while the command is still loading is the same one line and exit 130,
+    # not a traceback and death by SIGINT (-2); the artefact there is untouched
+    old = (run / "dataset.h5").read_bytes()
+    o = tmp_path / "o"
+    o.mkdir()
+    shutil.copy(run / "dataset.h5", o / "dataset.h5")
+    code, err = _interrupt(["--quiet", "--out", str(o), *PREPARE], 0.3, o / "importing",
+                           script=_SLOW_IMPORT)
+    assert (o / "importing").exists(), err
+    assert code == 130, err
+    assert _one_line(err) == "emoreact: interrupted"
+    assert (o / "dataset.h5").read_bytes() == old
+    # and the entry point's own module needs none of it
+    probe = "import sys, emoreact.cli.main; print(sorted({'numpy', 'h5py', 'cv2'} & set(sys.modules)))"
+    assert subprocess.run([sys.executable, "-c", probe], env=ENV, capture_output=True,
+                          text=True, check=True).stdout.strip() == "[]"
 
 
 # ------------------------------------------------------ 4. a full disk, a file-size limit
