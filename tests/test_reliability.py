@@ -188,6 +188,10 @@ def _datasets(group):
             yield from _datasets(item)
 
 
+_DEFAULT_SIGINT = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                   "os.execv(sys.argv[1], sys.argv[1:])")
+
+
 def _interrupt(argv, delay, marker=None, script=_SLOW_WRITER):
     """Start a CLI subprocess, SIGINT it ``delay`` s after ``marker`` appears (or after start);
     with a marker the CLI runs under ``script``, which makes it."""
@@ -195,9 +199,11 @@ def _interrupt(argv, delay, marker=None, script=_SLOW_WRITER):
         [str(EMOREACT), *argv]
     # the child starts with Ctrl-C's default disposition, as from a terminal: an ignored SIGINT
     # is inherited across exec, and something earlier in a full pytest session leaves it ignored
-    # in this process (a child of an ignoring parent then rightly ignores Ctrl-C: exit 0)
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # in this process (a child of an ignoring parent then rightly ignores Ctrl-C: exit 0). A
+    # small exec wrapper restores it, not preexec_fn: Python code run between fork and exec in
+    # this multithreaded process (JAX's threads, by then) could deadlock
+    p = subprocess.Popen([sys.executable, "-c", _DEFAULT_SIGINT, *cmd], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, env=ENV)
     t0 = time.monotonic()
     while marker is not None and not marker.exists() and p.poll() is None \
             and time.monotonic() - t0 < 60:
