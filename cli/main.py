@@ -220,19 +220,27 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry point. Exit codes: 0 ok, 1 failure, 2 usage error, 130 on Ctrl-C.
 
     Ctrl-C is one line and exit 130 at any moment after start-up (artefact writes hold it until
-    the file is closed and then remove the partial file: :mod:`emoreact.pipeline.artefacts`). A
+    the file is closed and then remove the partial file: :mod:`emoreact.pipeline.artefacts`),
+    and ignored once the exit code is known: ``main`` ends the process. A
     file-size limit (``ulimit -f``) makes writes fail with EFBIG, reported as one line, instead of
     killing the process with SIGXFSZ.
     """
     if hasattr(signal, "SIGXFSZ"):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    owned = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if owned:
         signal.signal(signal.SIGINT, _on_interrupt)
     try:
-        cli.main(args=argv, prog_name="emoreact")
+        code = cli.main(args=argv, prog_name="emoreact", standalone_mode=False)
     except KeyboardInterrupt:  # between click's own handling and the exit
         click.echo("emoreact: interrupted", err=True)
-        sys.exit(130)
+        code = 130
+    if owned:
+        # the run is over and its files are closed. Python's finalisation puts a handler it
+        # installed back to the default before the process is gone, so a Ctrl-C in that last
+        # moment would end it by the signal, silently (exit -2) instead of with this code
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -177,6 +177,19 @@ main(argv)
 """
 
 
+# an atexit callback (the interpreter's teardown, after main() has its exit code) held 1 s
+_SLOW_EXIT = """
+import atexit, sys, time
+marker, argv = sys.argv[1], sys.argv[2:]
+def teardown():
+    open(marker, "a").close()
+    time.sleep(1.0)
+atexit.register(teardown)
+from emoreact.cli.main import main
+main(argv)
+"""
+
+
 def _datasets(group):
     """Every dataset below an HDF5 group."""
     import h5py
@@ -272,6 +285,16 @@ def test_ctrl_c_during_start_up_imports_is_one_line_and_exit_130(run, tmp_path):
     probe = "import sys, emoreact.cli.main; print(sorted({'numpy', 'h5py', 'cv2'} & set(sys.modules)))"
     assert subprocess.run([sys.executable, "-c", probe], env=ENV, capture_output=True,
                           text=True, check=True).stdout.strip() == "[]"
+
+
+def test_ctrl_c_after_the_run_is_over_keeps_its_exit_code(tmp_path):
+    # once main() knows the exit code Ctrl-C is ignored: an interrupt in the interpreter's
+    # teardown neither prints a traceback nor ends the process by the signal (exit -2: Python
+    # puts its handlers back to the default late in finalisation)
+    marker = tmp_path / "exiting"
+    code, err = _interrupt(["--version"], 0.3, marker, script=_SLOW_EXIT)
+    assert marker.exists(), err
+    assert (code, err) == (0, "")
 
 
 # ------------------------------------------------------ 4. a full disk, a file-size limit
