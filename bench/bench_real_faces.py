@@ -279,6 +279,28 @@ def quality(e: np.ndarray, conv: np.ndarray) -> dict:
             "nme_mean_converged": r4(e[conv].mean()) if conv.any() else None}
 
 
+#: faces turned further than this (:func:`yaw_index` of dlib's points) are reported apart
+TURNED = 0.3
+
+
+def yaw_index(landmarks: np.ndarray) -> np.ndarray:
+    """How far each face ``(n, 68, 2)`` is turned: the nose tip's (point 30) offset from the
+    jaw's midpoint over the jaw's half-width (points 0 and 16, in the eye-aligned face frame),
+    ``(n,)``, 0 frontal, ±1 the nose on the outline; the sign is the side."""
+    from emoreact.pipeline.aam import face_frame
+
+    F = face_frame(np.asarray(landmarks, np.float64))
+    right, left = F[:, 30, 0] - F[:, 0, 0], F[:, 16, 0] - F[:, 30, 0]
+    return (right - left) / np.maximum(right + left, 1e-9)
+
+
+def by_yaw(e: np.ndarray, truth: np.ndarray) -> dict:
+    """Mean NME of the frontal and of the turned faces (``|yaw_index| >= TURNED``)."""
+    turned = np.abs(yaw_index(truth)) >= TURNED
+    return {f"{k}_yaw_index_{TURNED}": {"n": int(m.sum()), "nme_mean": r4(e[m].mean()) if m.any() else None}
+            for k, m in (("below", ~turned), ("at_or_above", turned))}
+
+
 class Pool:
     """Per-face results of one method over evaluations: dataset index, landmarks, ms, converged."""
 
@@ -309,6 +331,7 @@ def summarise(pools: dict, truth: np.ndarray, base: str) -> dict:
         s = summary(pred, truth[idx], ms)
         if name.startswith("emoreact"):
             s["quality_flag"] = quality(np.atleast_1d(nme(pred, truth[idx])), conv)
+        s["by_yaw"] = by_yaw(np.atleast_1d(nme(pred, truth[idx])), truth[idx])
         if name != base:
             common = np.array([b_pos[int(i)] for i in idx if int(i) in b_pos], int)
             mine = np.array([int(i) in b_pos for i in idx])
