@@ -329,9 +329,10 @@ def summarise(pools: dict, truth: np.ndarray, base: str) -> dict:
             continue
         idx, pred, ms, conv = pool.arrays()
         s = summary(pred, truth[idx], ms)
+        e = np.atleast_1d(nme(pred, truth[idx]))
         if name.startswith("emoreact"):
-            s["quality_flag"] = quality(np.atleast_1d(nme(pred, truth[idx])), conv)
-        s["by_yaw"] = by_yaw(np.atleast_1d(nme(pred, truth[idx])), truth[idx])
+            s["quality_flag"] = quality(e, conv)
+        s["by_yaw"] = by_yaw(e, truth[idx])
         if name != base:
             common = np.array([b_pos[int(i)] for i in idx if int(i) in b_pos], int)
             mine = np.array([int(i) in b_pos for i in idx])
